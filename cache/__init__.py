@@ -1,0 +1,1 @@
+"""Default directory of the reasoner's program cache (diskcache)."""

@@ -1,0 +1,102 @@
+"""Reading and writing scenario files, with one clear error per bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from .checks import check_scenario
+from .errors import ScenarioError
+from .schema import FORMAT, Scenario
+
+
+def field_path(loc: tuple[Any, ...]) -> str:
+    """('mission', 'aois', 1, 'polygon') -> 'mission.aois[1].polygon'."""
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "(root)"
+
+
+def _message(err: dict[str, Any]) -> str:
+    kind = err["type"]
+    if kind == "extra_forbidden":
+        return "unknown field"
+    if kind == "missing":
+        return "required field is missing"
+    if kind == "literal_error" and err["loc"] == ("format",):
+        return f"unsupported format {err['input']!r}, expected '{FORMAT}'"
+    msg = str(err["msg"])
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    return msg
+
+
+def _from_validation_error(exc: ValidationError) -> ScenarioError:
+    errors = exc.errors()
+    first = errors[0]
+    loc = tuple(first["loc"])
+    # A bad polygon vertex is reported on the polygon, not on an index inside the pair.
+    return ScenarioError(field_path(loc), _message(first), more=len(errors) - 1)
+
+
+def parse_scenario(data: Any, source: str | None = None, check: bool = True) -> Scenario:
+    """Validate a decoded JSON value as a scenario; raise ScenarioError on the first problem."""
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as exc:
+        err = _from_validation_error(exc)
+        raise err.with_source(source) if source else err from None
+    if check:
+        try:
+            check_scenario(scenario)
+        except ScenarioError as err:
+            raise (err.with_source(source) if source else err) from None
+    return scenario
+
+
+def load_scenario(path: str | os.PathLike[str], check: bool = True) -> Scenario:
+    """Read and validate a scenario file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError("(file)", f"cannot read: {exc.strerror or exc}", source=str(p)) from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ScenarioError("(root)", f"malformed JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}",
+                            source=str(p)) from None
+    return parse_scenario(data, source=str(p), check=check)
+
+
+def scenario_json(scenario: Scenario) -> str:
+    """Canonical JSON text of a scenario (stable key order, 2-space indent, final newline)."""
+    return json.dumps(scenario.model_dump(mode="json"), indent=2) + "\n"
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
+    """Write text to `path` via a temporary file and a rename, so readers never see half a file."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_scenario(scenario: Scenario, path: str | os.PathLike[str]) -> None:
+    """Write a scenario file atomically."""
+    atomic_write_text(path, scenario_json(scenario))

@@ -1,0 +1,88 @@
+"""The car attribute vocabulary: types, colours, their synonyms and reference colours."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+CAR_TYPES: tuple[str, ...] = ("sedan", "suv")
+CAR_COLORS: tuple[str, ...] = ("red", "orange", "yellow", "green", "blue", "white", "black", "silver")
+
+#: Words (lower case, possibly multi-word) that name a car type.
+TYPE_SYNONYMS: dict[str, str] = {
+    "sedan": "sedan",
+    "saloon": "sedan",
+    "suv": "suv",
+    "sport utility vehicle": "suv",
+    "sports utility vehicle": "suv",
+    "crossover": "suv",
+}
+
+#: Words that name a colour.
+COLOR_SYNONYMS: dict[str, str] = {
+    **{c: c for c in CAR_COLORS},
+    "grey": "silver",
+    "gray": "silver",
+    "crimson": "red",
+    "scarlet": "red",
+    "navy": "blue",
+}
+
+#: sRGB reference paint colours (0-255) used by the simulator.
+PAINT_RGB: dict[str, tuple[int, int, int]] = {
+    "red": (178, 24, 24),
+    "orange": (232, 112, 24),
+    "yellow": (236, 204, 36),
+    "green": (34, 122, 48),
+    "blue": (32, 66, 176),
+    "white": (236, 236, 232),
+    "black": (22, 22, 24),
+    "silver": (158, 162, 168),
+}
+
+#: Colours a weak classifier (or a person at dusk) confuses: the near misses of the generator.
+NEIGHBOUR_COLORS: dict[str, tuple[str, ...]] = {
+    "red": ("orange",),
+    "orange": ("red", "yellow"),
+    "yellow": ("orange",),
+    "green": ("blue",),
+    "blue": ("green",),
+    "white": ("silver",),
+    "silver": ("white", "black"),
+    "black": ("silver",),
+}
+
+
+@dataclass(frozen=True)
+class NamedAttributes:
+    """The car attributes that a free-text description names."""
+
+    colors: frozenset[str]
+    types: frozenset[str]
+
+    @property
+    def empty(self) -> bool:
+        return not self.colors and not self.types
+
+
+def _phrase_pattern(phrases: dict[str, str]) -> re.Pattern[str]:
+    alternatives = sorted(phrases, key=len, reverse=True)
+    return re.compile(r"\b(" + "|".join(re.escape(p) for p in alternatives) + r")\b")
+
+
+_TYPE_RE = _phrase_pattern(TYPE_SYNONYMS)
+_COLOR_RE = _phrase_pattern(COLOR_SYNONYMS)
+
+
+def named_attributes(description: str) -> NamedAttributes:
+    """Return the colours and types a description names (by whole words, synonyms included)."""
+    text = description.lower()
+    types = frozenset(TYPE_SYNONYMS[m] for m in _TYPE_RE.findall(text))
+    colors = frozenset(COLOR_SYNONYMS[m] for m in _COLOR_RE.findall(text))
+    return NamedAttributes(colors=colors, types=types)
+
+
+def describe(color: str, car_type: str) -> str:
+    """The canonical description of a car: 'a red SUV', 'a white sedan'."""
+    article = "an" if color[0] in "aeiou" else "a"
+    return f"{article} {color} {'SUV' if car_type == 'suv' else car_type}"

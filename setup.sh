@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Create the virtual environment .venv/ in this repository and install NEUSIS into it.
+#   ./setup.sh          the toolkit (CPU build of torch)
+#   ./setup.sh --dev    the toolkit plus the test tools (pytest, hypothesis)
+# Set NEUSIS_TORCH to choose another torch requirement (default: torch==2.13.0, the CPU build that
+# pip finds among this machine's local wheels; elsewhere point pip at PyTorch's CPU wheel index).
+set -euo pipefail
+cd "$(dirname "$0")"
+extras=""
+for arg in "$@"; do
+  case "$arg" in
+    --dev) extras="[dev]" ;;
+    *) echo "setup.sh: unknown option '$arg' (expected --dev)" >&2; exit 2 ;;
+  esac
+done
+python=${PYTHON:-python3}
+[ -x .venv/bin/python ] || "$python" -m venv .venv
+pip=(.venv/bin/python -m pip install --quiet --disable-pip-version-check)
+# torch first, so that the dependency resolver sees it satisfied and never pulls a CUDA build.
+"${pip[@]}" "${NEUSIS_TORCH:-torch==2.13.0}"
+"${pip[@]}" -e ".${extras}"
+echo "setup.sh: NEUSIS installed in .venv ($(.venv/bin/python -c 'import torch; print("torch", torch.__version__)'))"
