@@ -19,19 +19,22 @@ MIN_POLYGON_AREA_M2 = 1.0
 
 def polygon_problem(points: Sequence[Sequence[float]]) -> str | None:
     """Why a ring of points is not a usable simple polygon, or None if it is one."""
+    if not all(math.isfinite(float(v)) for p in points for v in p):
+        return "polygon has a non-finite coordinate"
     distinct = {(float(x), float(y)) for x, y in points}
     if len(distinct) < 3:
-        return f"degenerate polygon: {len(distinct)} distinct vertices, need at least 3"
-    if not all(math.isfinite(v) for p in points for v in p):
-        return "polygon has a non-finite coordinate"
+        n = len(distinct)
+        return f"degenerate polygon: {n} distinct {'vertex' if n == 1 else 'vertices'}, need at least 3"
     poly = Polygon(points)
-    if poly.area < MIN_POLYGON_AREA_M2:
+    if poly.convex_hull.area < MIN_POLYGON_AREA_M2:
         return f"degenerate polygon: area {poly.area:.3g} m^2 (collinear or repeated vertices)"
     if not poly.is_valid:
         reason = explain_validity(poly)
-        if "Self-intersection" in reason or "Ring Self-intersection" in reason:
+        if "Self-intersection" in reason:
             return f"polygon is self-intersecting ({reason})"
         return f"invalid polygon ({reason})"
+    if poly.area < MIN_POLYGON_AREA_M2:
+        return f"degenerate polygon: area {poly.area:.3g} m^2 (collinear or repeated vertices)"
     return None
 
 

@@ -44,7 +44,6 @@ def _from_validation_error(exc: ValidationError) -> ScenarioError:
     errors = exc.errors()
     first = errors[0]
     loc = tuple(first["loc"])
-    # A bad polygon vertex is reported on the polygon, not on an index inside the pair.
     return ScenarioError(field_path(loc), _message(first), more=len(errors) - 1)
 
 

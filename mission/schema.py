@@ -23,7 +23,7 @@ assert set(CarType.__args__) == set(CAR_TYPES) and set(CarColor.__args__) == set
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class _HasPolygon(_Strict):

@@ -1,0 +1,1 @@
+"""Environments: the built-in ray-cast simulator (and, later, the AirSim adapter)."""
