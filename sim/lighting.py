@@ -50,7 +50,7 @@ def conditions_for(weather: Weather, time_of_day: TimeOfDay, seed: int) -> Condi
                        noise_std=0.012, saturation=0.9)
     else:
         c = Conditions(_sun(40.0, azimuth), (0.05, 0.055, 0.075), (0.030, 0.034, 0.050),
-                       (0.008, 0.012, 0.028), (0.030, 0.034, 0.050), street_lights=1.0, exposure=3.0,
+                       (0.008, 0.012, 0.028), (0.030, 0.034, 0.050), street_lights=0.7, exposure=3.0,
                        noise_std=0.018, depth_noise_rel=0.006, saturation=0.75, shadows=False)
     level = max(c.ambient_rgb) + max(c.sun_rgb) * c.sun_direction[2]
     if weather == "fog":

@@ -207,7 +207,8 @@ class Renderer:
                 light, lo, res = self._lamps
                 ix = np.clip(((points[:, 0] - lo) / res).astype(np.int32), 0, light.shape[1] - 1)
                 iy = np.clip(((points[:, 1] - lo) / res).astype(np.int32), 0, light.shape[0] - 1)
-                col += self._base[p_ok] * (light[iy, ix][:, None] * _LAMP_RGB)
+                fade = 1.0 / (1.0 + (points[:, 2] / np.float32(4.0)) ** 2)  # lamps light the ground most
+                col += self._base[p_ok] * ((light[iy, ix] * fade)[:, None] * _LAMP_RGB)
         color[ok] = col
         sky_dirs = dirs[~ok]
         elev = np.clip(sky_dirs[:, 2] / np.linalg.norm(sky_dirs, axis=1), 0.0, 1.0) ** 0.6

@@ -122,8 +122,8 @@ def _ground(b: _Builder, layout: Layout, rng: np.random.Generator) -> None:
     a, bb, c, d = (np.stack(p, axis=1) for p in ((x0, y0, z), (x1, y0, z), (x1, y1, z), (x0, y1, z)))
     tris = np.concatenate([np.stack([a, bb, c], 1), np.stack([a, c, d], 1)])
     base = np.array([86, 128, 60], dtype=np.float32)
-    jitter = rng.uniform(0.86, 1.12, size=(len(x0), 1)) * base
-    tint = rng.uniform(-6, 6, size=(len(x0), 3))
+    jitter = rng.uniform(0.93, 1.07, size=(len(x0), 1)) * base
+    tint = rng.uniform(-4, 4, size=(len(x0), 3))
     col = np.clip(np.concatenate([jitter + tint, jitter + tint]), 0, 255)
     b.add(tris, col, oid)
     s = h + GROUND_SKIRT_M

@@ -1,0 +1,1 @@
+"""The NEUSIS application: mission runner, CLI, benchmark harness, reports and plots."""

@@ -1,0 +1,185 @@
+"""The built-in simulator: a ray-cast suburban world, a point-mass UAV and a gimballed camera."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+from pydantic import BaseModel, ConfigDict, Field
+
+from mission.frame import CameraIntrinsics, CameraPose, Frame, Pose
+from mission.layout import Layout, ROAD_WIDTH_M, SIDEWALK_WIDTH_M
+from mission.maps import PriorMaps
+from mission.schema import Scenario
+from mission.world import ResolvedWorld, resolve_world
+
+from .environment import Collision, Command, FlyPath, Hover, KOZEvent, StepResult
+from .lighting import Conditions, conditions_for
+from .prior_maps import prior_maps
+from .render import Renderer
+from .scene import SceneMesh, build_scene
+from .uav import PointMassUAV, UAVLimits, UAVState
+
+
+class SimConfig(BaseModel):
+    """Settings of the built-in simulator (camera, gimbal, rendering, flight envelope)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    width: int = Field(320, ge=8, le=4096)
+    height: int = Field(240, ge=8, le=4096)
+    hfov_deg: float = Field(90.0, gt=5, lt=175)
+    gimbal_pitch_deg: float = Field(-50.0, ge=-90, le=30)
+    segmentation: bool = Field(False, description="fill Frame.seg (for oracles and scoring; not for the agent)")
+    sensor_noise: bool = True
+    shadow_resolution_m: float = Field(0.3, gt=0.05, le=5)
+    render_threads: int = Field(2, ge=1, le=64)
+    physics_dt_s: float = Field(0.05, gt=0, le=0.1)
+    uav: UAVLimits = UAVLimits()
+
+
+def street_lamps(layout: Layout, spacing_m: float = 32.0) -> np.ndarray:
+    """Street-light positions (N x 2): along every road, alternating sides, on the sidewalk."""
+    out = []
+    off = ROAD_WIDTH_M / 2 + SIDEWALK_WIDTH_M / 2
+    for p in layout.patches:
+        if p.kind != "road":
+            continue
+        b = p.box
+        ux, uy = math.cos(b.yaw), math.sin(b.yaw)
+        for k, s in enumerate(np.arange(-b.length / 2 + spacing_m / 2, b.length / 2, spacing_m)):
+            side = 1.0 if k % 2 else -1.0
+            out.append((b.cx + s * ux - side * off * uy, b.cy + s * uy + side * off * ux))
+    return np.array(out, dtype=np.float64).reshape(-1, 2)
+
+
+class BuiltinSimulator:
+    """The default `Environment`: renders RGB, depth and instance ids of the scenario's world."""
+
+    def __init__(self, config: SimConfig | None = None) -> None:
+        self.config = config or SimConfig()
+        self.intrinsics = CameraIntrinsics.from_fov(self.config.width, self.config.height,
+                                                     math.radians(self.config.hfov_deg))
+        self._scenario: Scenario | None = None
+        self._renderer: Renderer | None = None
+        self._t = 0.0
+        self._frame_index = 0
+
+    # -- set-up -----------------------------------------------------------------------------
+    def reset(self, scenario: Scenario) -> Frame:
+        """Build the scenario's world and put the UAV at the start, at t = 0."""
+        self.close()
+        self._scenario = scenario
+        self.world: ResolvedWorld = resolve_world(scenario)
+        self.mesh: SceneMesh = build_scene(self.world, scenario.world.seed)
+        self.conditions: Conditions = conditions_for(scenario.world.weather, scenario.world.time_of_day,
+                                                     scenario.world.seed)
+        self._renderer = Renderer(self.mesh, self.conditions, scenario.world.seed, scenario.world.size_m / 2,
+                                  street_lamps(self.world.layout), self.config.shadow_resolution_m,
+                                  self.config.render_threads)
+        self._maps = prior_maps(self.world.layout)
+        self._kozs = [(k.id, shapely.Polygon(k.polygon)) for k in scenario.mission.kozs]
+        for _, poly in self._kozs:
+            shapely.prepare(poly)
+        s = scenario.mission.start
+        self._uav = PointMassUAV(UAVState(np.array([s.x, s.y, s.z], dtype=np.float64), yaw=s.yaw), self.config.uav)
+        self._inside: set[str] = self._kozs_at(s.x, s.y)
+        self._colliding = False
+        self._t = 0.0
+        self._frame_index = 0
+        return self.frame()
+
+    def _require(self) -> Renderer:
+        if self._renderer is None:
+            raise RuntimeError("BuiltinSimulator: call reset(scenario) first")
+        return self._renderer
+
+    # -- control ----------------------------------------------------------------------------
+    def command(self, command: Command) -> None:
+        """Replace the current flight command."""
+        self._require()
+        if isinstance(command, FlyPath):
+            if not command.waypoints:
+                raise ValueError("FlyPath needs at least one waypoint")
+            pts = [np.array(w, dtype=np.float64) for w in command.waypoints]
+            if any(p.shape != (3,) or not np.all(np.isfinite(p)) for p in pts):
+                raise ValueError("FlyPath waypoints must be finite (x, y, z) triples")
+            self._uav.set_path(pts, command.speed_mps, command.yaw)
+        elif isinstance(command, Hover):
+            self._uav.set_path([], 0.0)
+        else:
+            raise TypeError(f"unknown command {command!r}")
+
+    def _kozs_at(self, x: float, y: float) -> set[str]:
+        return {kid for kid, poly in self._kozs if shapely.contains_xy(poly, x, y)}
+
+    def step(self, dt: float) -> StepResult:
+        """Advance simulated time by dt seconds; report KOZ entries/exits and collisions on the way."""
+        self._require()
+        if not dt >= 0:
+            raise ValueError(f"dt must be >= 0, got {dt}")
+        events: list[KOZEvent] = []
+        hits: list[Collision] = []
+        n = max(1, int(math.ceil(dt / self.config.physics_dt_s))) if dt > 0 else 0
+        for _ in range(n):
+            self._uav.step(dt / n)
+            self._t += dt / n
+            p = self._uav.state.position
+            now = self._kozs_at(float(p[0]), float(p[1]))
+            for kid in sorted(now - self._inside):
+                events.append(KOZEvent(kid, self._t, float(p[0]), float(p[1]), entered=True))
+            for kid in sorted(self._inside - now):
+                events.append(KOZEvent(kid, self._t, float(p[0]), float(p[1]), entered=False))
+            self._inside = now
+            colliding = bool(self._maps.occupancy.is_occupied(p[None])[0]) or p[2] < 0.0
+            if colliding and not self._colliding:
+                hits.append(Collision(self._t, float(p[0]), float(p[1]), float(p[2])))
+            self._colliding = colliding
+        return StepResult(self._t, self.pose, tuple(events), tuple(hits), idle=self._uav.idle)
+
+    # -- sensing ----------------------------------------------------------------------------
+    @property
+    def time_s(self) -> float:
+        return self._t
+
+    @property
+    def pose(self) -> Pose:
+        return self._uav.state.pose()
+
+    def camera_pose(self) -> CameraPose:
+        p = self.pose
+        return CameraPose.from_angles(p.x, p.y, p.z, p.yaw, math.radians(self.config.gimbal_pitch_deg))
+
+    def frame(self) -> Frame:
+        """Render the camera frame at the current pose and time."""
+        frame = self.render(self.camera_pose(), pose=self.pose)
+        return frame
+
+    def render(self, camera: CameraPose, pose: Pose | None = None) -> Frame:
+        """Render a frame from any camera pose (the current time; a new frame index)."""
+        renderer = self._require()
+        out = renderer.render(camera, self.intrinsics, self._frame_index, noise=self.config.sensor_noise)
+        if pose is None:
+            pos = camera.position
+            fwd = camera.rotation[:, 2]
+            pose = Pose(float(pos[0]), float(pos[1]), float(pos[2]), math.atan2(fwd[1], fwd[0]))
+        frame = Frame(index=self._frame_index, t=self._t, rgb=out.rgb, depth=out.depth, pose=pose, camera=camera,
+                      intrinsics=self.intrinsics, seg=out.seg if self.config.segmentation else None)
+        self._frame_index += 1
+        return frame
+
+    def prior_maps(self) -> PriorMaps:
+        """BEV class map and voxel occupancy of the static world (cars excluded)."""
+        self._require()
+        return self._maps
+
+    def object_names(self) -> dict[int, str]:
+        """Segmentation id -> object name (car ids for cars); for oracles and scoring only."""
+        self._require()
+        return {o.id: o.name for o in self.mesh.objects}
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
