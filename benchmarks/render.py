@@ -1,0 +1,86 @@
+"""Render benchmark: RGB + depth + segmentation with weather effects, median ms per frame.
+
+    .venv/bin/python benchmarks/render.py [--seeds 50000,50001] [--frames 20] [--sizes 320x240,640x480]
+
+Frames are rendered along a flight over each scenario's AOIs at the mission altitude, with the
+default gimbal pitch, for every weather and time of day; all configurations run in one process,
+interleaved, so that the machine's background load affects them alike.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import time
+
+import numpy as np
+
+from mission import GeneratorRequest, generate_scenario
+from mission.frame import CameraPose
+from sim import BuiltinSimulator, SimConfig
+
+CONDITIONS = [("clear", "day"), ("fog", "day"), ("rain", "day"), ("snow", "day"), ("clear", "dusk"),
+              ("clear", "night")]
+
+
+def flight_poses(scenario, n: int, pitch_rad: float) -> list[CameraPose]:
+    """n camera poses on a straight line from the start through the AOI centres, at cruise altitude."""
+    m = scenario.mission
+    pts = [np.array([m.start.x, m.start.y])] + [np.mean(np.array(a.polygon), axis=0) for a in m.aois]
+    seg = np.cumsum([0.0] + [float(np.linalg.norm(b - a)) for a, b in zip(pts, pts[1:])])
+    poses = []
+    for s in np.linspace(0.0, seg[-1], n):
+        i = min(int(np.searchsorted(seg, s, side="right")) - 1, len(pts) - 2)
+        f = (s - seg[i]) / max(seg[i + 1] - seg[i], 1e-9)
+        p = pts[i] + f * (pts[i + 1] - pts[i])
+        d = pts[i + 1] - pts[i]
+        poses.append(CameraPose.from_angles(float(p[0]), float(p[1]), m.altitude_m, math.atan2(d[1], d[0]), pitch_rad))
+    return poses
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", default="50000,50001")
+    ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--sizes", default="320x240,640x480")
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
+    times: dict[tuple[int, int, str, str], list[float]] = {}
+    resets: list[float] = []
+    for seed in (int(s) for s in args.seeds.split(",")):
+        for weather, tod in CONDITIONS:
+            scenario = generate_scenario(GeneratorRequest(seed=seed, weather=weather, time_of_day=tod))
+            sims = {}
+            for w, h in sizes:
+                sims[(w, h)] = BuiltinSimulator(SimConfig(width=w, height=h, segmentation=True,
+                                                          render_threads=args.threads))
+                t0 = time.perf_counter()
+                sims[(w, h)].reset(scenario)
+                resets.append(time.perf_counter() - t0)
+            poses = flight_poses(scenario, args.frames, math.radians(SimConfig().gimbal_pitch_deg))
+            for pose in poses:
+                for (w, h), sim in sims.items():  # interleave sizes
+                    t0 = time.perf_counter()
+                    sim.render(pose)
+                    times.setdefault((w, h, weather, tod), []).append((time.perf_counter() - t0) * 1000)
+            for sim in sims.values():
+                sim.close()
+    print(f"render benchmark: seeds {args.seeds}, {args.frames} frames per scenario and condition, "
+          f"{args.threads} render threads; RGB + depth + segmentation + weather + sensor noise")
+    print(f"{'size':>9} {'condition':>12} {'median ms':>10} {'p90 ms':>8} {'n':>4}")
+    for (w, h) in sizes:
+        allv: list[float] = []
+        for weather, tod in CONDITIONS:
+            v = times[(w, h, weather, tod)]
+            allv += v
+            print(f"{w}x{h:<5} {weather + '/' + tod:>12} {statistics.median(v):10.1f} "
+                  f"{float(np.percentile(v, 90)):8.1f} {len(v):4d}")
+        print(f"{w}x{h:<5} {'all':>12} {statistics.median(allv):10.1f} {float(np.percentile(allv, 90)):8.1f} "
+              f"{len(allv):4d}")
+    print(f"simulator reset (scene build, shadow map, prior maps): median {statistics.median(resets):.2f} s")
+
+
+if __name__ == "__main__":
+    main()
