@@ -51,14 +51,27 @@ class _ShadowMap:
         self.map = depth.reshape(nb, na)
 
     def shadowed(self, points: np.ndarray, cos_incidence: np.ndarray) -> np.ndarray:
-        """Whether each point (N x 3) is hidden from the sun; slope-scaled bias from the incidence."""
+        """Fraction (0-1) of each point (N x 3) hidden from the sun: 2x2 percentage-closer filtering."""
         abc = points @ self.basis.T
         inv = np.float32(1.0 / self.res)
-        ia = np.clip(((abc[:, 0] - np.float32(self.a0)) * inv).astype(np.int32), 0, self.map.shape[1] - 1)
-        ib = np.clip(((abc[:, 1] - np.float32(self.b0)) * inv).astype(np.int32), 0, self.map.shape[0] - 1)
+        fa = (abc[:, 0] - np.float32(self.a0)) * inv - np.float32(0.5)
+        fb = (abc[:, 1] - np.float32(self.b0)) * inv - np.float32(0.5)
+        ia, ib = np.floor(fa), np.floor(fb)
+        wa, wb = fa - ia, fb - ib
+        na, nb = self.map.shape[1] - 1, self.map.shape[0] - 1
+        ia0 = np.clip(ia.astype(np.int32), 0, na)
+        ib0 = np.clip(ib.astype(np.int32), 0, nb)
+        ia1, ib1 = np.minimum(ia0 + 1, na), np.minimum(ib0 + 1, nb)
         cos = np.clip(cos_incidence, np.float32(0.05), np.float32(1.0))
-        bias = np.float32(0.06) + np.float32(1.5 * self.res) * np.minimum(np.sqrt(1.0 - cos * cos) / cos, np.float32(6.0))
-        return abc[:, 2] < self.map[ib, ia] - bias
+        bias = np.float32(0.06) + np.float32(1.5 * self.res) * np.minimum(np.sqrt(1.0 - cos * cos) / cos,
+                                                                          np.float32(6.0))
+        c = abc[:, 2] + bias
+        m = self.map
+        s00, s01 = (c < m[ib0, ia0]), (c < m[ib0, ia1])
+        s10, s11 = (c < m[ib1, ia0]), (c < m[ib1, ia1])
+        top = s00 + (s01.astype(np.float32) - s00) * wa
+        bottom = s10 + (s11.astype(np.float32) - s10) * wa
+        return top + (bottom - top) * wb
 
 
 class _Overlays:
@@ -201,8 +214,9 @@ class Renderer:
         if self._shadow is not None or self._lamps is not None:
             points = origins[ok] + dirs[ok] * t[ok, None]
             if self._shadow is not None:
-                dark = self._shadow.shadowed(points, self._ndl[p_ok])
-                col[dark] = self._unlit[p_ok[dark]]
+                shade = self._shadow.shadowed(points, self._ndl[p_ok])
+                part = shade > 0
+                col[part] += (self._unlit[p_ok[part]] - col[part]) * shade[part, None]
             if self._lamps is not None:
                 light, lo, res = self._lamps
                 ix = np.clip(((points[:, 0] - lo) / res).astype(np.int32), 0, light.shape[1] - 1)
