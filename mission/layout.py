@@ -299,11 +299,20 @@ def generate_layout(seed: int, size_m: float = 500.0) -> Layout:
         roads.append(OrientedBox(0.0, y, 0.0, size_m, ROAD_WIDTH_M))
     for r in roads:
         b.patches.append(Patch("road", r, 0.01))
+    for r, crossings in [(r, ys) for r in roads[:len(xs)]] + [(r, xs) for r in roads[len(xs):]]:
+        # sidewalks on both sides, interrupted where a crossing road passes
         off = ROAD_WIDTH_M / 2 + SIDEWALK_WIDTH_M / 2
-        nx, ny = -math.sin(r.yaw), math.cos(r.yaw)
-        for sgn in (-1, 1):
-            b.patches.append(Patch("sidewalk", OrientedBox(r.cx + sgn * off * nx, r.cy + sgn * off * ny, r.yaw,
-                                                           r.length, SIDEWALK_WIDTH_M), 0.06))
+        ux, uy = math.cos(r.yaw), math.sin(r.yaw)
+        nx, ny = -uy, ux
+        cuts = [(-h, -h)] + [(c - ROAD_WIDTH_M / 2, c + ROAD_WIDTH_M / 2) for c in sorted(crossings)] + [(h, h)]
+        for (_, a), (b_, _) in zip(cuts, cuts[1:]):
+            if b_ - a < 0.5:
+                continue
+            mid = (a + b_) / 2
+            cx, cy = (r.cx, mid) if abs(ux) < 0.5 else (mid, r.cy)  # roads are axis-aligned
+            for sgn in (-1, 1):
+                b.patches.append(Patch("sidewalk", OrientedBox(cx + sgn * off * nx, cy + sgn * off * ny, r.yaw,
+                                                               b_ - a, SIDEWALK_WIDTH_M), 0.06))
     # centre-line dashes, skipping intersections
     crossings_x, crossings_y = np.array(xs), np.array(ys)
     for x in xs:

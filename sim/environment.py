@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -17,6 +19,17 @@ class FlyPath:
     waypoints: tuple[tuple[float, float, float], ...]
     speed_mps: float
     yaw: float | None = None
+
+    def __post_init__(self) -> None:
+        if not self.waypoints:
+            raise ValueError("FlyPath needs at least one waypoint")
+        for i, w in enumerate(self.waypoints):
+            if len(w) != 3 or not all(math.isfinite(float(v)) for v in w):
+                raise ValueError(f"FlyPath waypoint {i} must be a finite (x, y, z) triple, got {w!r}")
+        if not (math.isfinite(self.speed_mps) and self.speed_mps > 0):
+            raise ValueError(f"FlyPath speed must be a finite number > 0 m/s, got {self.speed_mps!r}")
+        if self.yaw is not None and not math.isfinite(self.yaw):
+            raise ValueError(f"FlyPath yaw must be finite or None, got {self.yaw!r}")
 
 
 @dataclass(frozen=True)
@@ -81,12 +94,11 @@ class Environment(Protocol):
 
     @property
     def time_s(self) -> float:
-        """Simulated seconds since reset."""
+        """Simulated seconds since reset (0 before the first reset)."""
         ...
 
-    @property
     def pose(self) -> Pose:
-        """Current UAV pose."""
+        """Current UAV pose (a method: for a remote simulator it is a query)."""
         ...
 
     def prior_maps(self) -> PriorMaps:

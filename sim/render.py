@@ -29,6 +29,11 @@ class RenderOutput:
     seg: np.ndarray     # H x W int32 object ids, 0 = none
 
 
+def _mat3(a: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """a (N x 3) @ m (3 x 3) without BLAS: OpenBLAS threads fight the render threads."""
+    return a[:, 0:1] * m[0] + a[:, 1:2] * m[1] + a[:, 2:3] * m[2]
+
+
 class _ShadowMap:
     """Orthographic depth map seen from the sun, for hard shadows on every surface."""
 
@@ -52,23 +57,24 @@ class _ShadowMap:
 
     def shadowed(self, points: np.ndarray, cos_incidence: np.ndarray) -> np.ndarray:
         """Fraction (0-1) of each point (N x 3) hidden from the sun: 2x2 percentage-closer filtering."""
-        abc = points @ self.basis.T
+        abc = _mat3(points, self.basis.T)
         inv = np.float32(1.0 / self.res)
         fa = (abc[:, 0] - np.float32(self.a0)) * inv - np.float32(0.5)
         fb = (abc[:, 1] - np.float32(self.b0)) * inv - np.float32(0.5)
         ia, ib = np.floor(fa), np.floor(fb)
         wa, wb = fa - ia, fb - ib
         na, nb = self.map.shape[1] - 1, self.map.shape[0] - 1
-        ia0 = np.clip(ia.astype(np.int32), 0, na)
-        ib0 = np.clip(ib.astype(np.int32), 0, nb)
-        ia1, ib1 = np.minimum(ia0 + 1, na), np.minimum(ib0 + 1, nb)
+        ia0 = np.clip(ia.astype(np.int32), 0, na - 1)
+        ib0 = np.clip(ib.astype(np.int32), 0, nb - 1)
         cos = np.clip(cos_incidence, np.float32(0.05), np.float32(1.0))
         bias = np.float32(0.06) + np.float32(1.5 * self.res) * np.minimum(np.sqrt(1.0 - cos * cos) / cos,
                                                                           np.float32(6.0))
         c = abc[:, 2] + bias
-        m = self.map
-        s00, s01 = (c < m[ib0, ia0]), (c < m[ib0, ia1])
-        s10, s11 = (c < m[ib1, ia0]), (c < m[ib1, ia1])
+        flat = self.map.ravel()
+        i00 = ib0 * np.int32(self.map.shape[1]) + ia0
+        s00, s01 = c < flat.take(i00), c < flat.take(i00 + 1)
+        i10 = i00 + np.int32(self.map.shape[1])
+        s10, s11 = c < flat.take(i10), c < flat.take(i10 + 1)
         top = s00 + (s01.astype(np.float32) - s00) * wa
         bottom = s10 + (s11.astype(np.float32) - s10) * wa
         return top + (bottom - top) * wb
@@ -131,9 +137,11 @@ class Renderer:
         self._ndl = np.clip(normals @ sun, 0.0, 1.0)
         ambient = np.array(conditions.ambient_rgb, dtype=np.float32)
         sun_rgb = np.array(conditions.sun_rgb, dtype=np.float32)
-        self._lit = base * (ambient + sun_rgb * self._ndl[:, None])
-        self._unlit = base * ambient
-        self._base = base
+        pad = np.zeros((1, 3), dtype=np.float32)  # row -1: the sentinel that misses (sky) read
+        self._lit = np.concatenate([base * (ambient + sun_rgb * self._ndl[:, None]), pad])
+        self._unlit = np.concatenate([base * ambient, pad])
+        self._base = np.concatenate([base, pad])
+        self._ndl = np.concatenate([self._ndl, np.ones(1, dtype=np.float32)])
         self._shadow = None
         if conditions.shadows and sun[2] > 0.05:
             top = float(mesh.triangles[..., 2].max())
@@ -190,7 +198,7 @@ class Renderer:
 
         def band(rows: tuple[int, int]) -> None:
             r0, r1 = rows
-            dirs = rays[r0 * w:r1 * w] @ rotation
+            dirs = _mat3(rays[r0 * w:r1 * w], rotation)
             out = self._shade(origin, dirs, (r0, r1), layers)
             rgb[r0:r1], depth[r0:r1], seg[r0:r1] = (a.reshape((r1 - r0, w) + a.shape[1:]) for a in out)
 
@@ -208,26 +216,26 @@ class Renderer:
         hit = self._scene.run(origins, np.ascontiguousarray(dirs), output=1)
         prim, t = hit["primID"], hit["tfar"]
         ok = prim >= 0
-        p_ok = prim[ok]
-        color = np.empty((len(prim), 3), dtype=np.float32)
-        col = self._lit[p_ok]
+        # Work on every pixel (no boolean indexing, which is slow); misses read the sentinel row -1.
+        face = np.where(ok, prim, -1)
+        color = self._lit[face]
         if self._shadow is not None or self._lamps is not None:
-            points = origins[ok] + dirs[ok] * t[ok, None]
+            points = origin + dirs * np.where(ok, t, np.float32(0.0))[:, None]
             if self._shadow is not None:
-                shade = self._shadow.shadowed(points, self._ndl[p_ok])
-                part = shade > 0
-                col[part] += (self._unlit[p_ok[part]] - col[part]) * shade[part, None]
+                shade = self._shadow.shadowed(points, self._ndl[face])
+                color += (self._unlit[face] - color) * shade[:, None]
             if self._lamps is not None:
                 light, lo, res = self._lamps
                 ix = np.clip(((points[:, 0] - lo) / res).astype(np.int32), 0, light.shape[1] - 1)
                 iy = np.clip(((points[:, 1] - lo) / res).astype(np.int32), 0, light.shape[0] - 1)
                 fade = 1.0 / (1.0 + (points[:, 2] / np.float32(4.0)) ** 2)  # lamps light the ground most
-                col += self._base[p_ok] * ((light[iy, ix] * fade)[:, None] * _LAMP_RGB)
-        color[ok] = col
-        sky_dirs = dirs[~ok]
-        elev = np.clip(sky_dirs[:, 2] / np.linalg.norm(sky_dirs, axis=1), 0.0, 1.0) ** 0.6
-        zen, hor = np.array(c.sky_zenith, np.float32), np.array(c.sky_horizon, np.float32)
-        color[~ok] = hor + (zen - hor) * elev[:, None]
+                color += self._base[face] * ((light[iy, ix] * fade)[:, None] * _LAMP_RGB)
+        if not ok.all():
+            sky = ~ok
+            sky_dirs = dirs[sky]
+            elev = np.clip(sky_dirs[:, 2] / np.linalg.norm(sky_dirs, axis=1), 0.0, 1.0) ** 0.6
+            zen, hor = np.array(c.sky_zenith, np.float32), np.array(c.sky_horizon, np.float32)
+            color[sky] = hor + (zen - hor) * elev[:, None]
         depth = np.where(ok, t, np.float32(np.inf))
         img = color
         if c.fog_density > 0:
@@ -251,7 +259,7 @@ class Renderer:
             img = img + n[:, :3] * sigma
             depth = depth * (1.0 + np.float32(c.depth_noise_rel) * n[:, 3])
         rgb = (np.clip(img, 0.0, 1.0) * np.float32(255.0) + np.float32(0.5)).astype(np.uint8)
-        return rgb, depth.astype(np.float32, copy=False), self._ids[np.where(ok, prim, -1)]
+        return rgb, depth.astype(np.float32, copy=False), self._ids[face]
 
     def close(self) -> None:
         """Stop the worker threads."""

@@ -63,6 +63,7 @@ class BuiltinSimulator:
                                                      math.radians(self.config.hfov_deg))
         self._scenario: Scenario | None = None
         self._renderer: Renderer | None = None
+        self._uav: PointMassUAV | None = None
         self._t = 0.0
         self._frame_index = 0
 
@@ -95,19 +96,20 @@ class BuiltinSimulator:
             raise RuntimeError("BuiltinSimulator: call reset(scenario) first")
         return self._renderer
 
+    def _flying(self) -> PointMassUAV:
+        self._require()
+        assert self._uav is not None
+        return self._uav
+
     # -- control ----------------------------------------------------------------------------
     def command(self, command: Command) -> None:
         """Replace the current flight command."""
         self._require()
-        if isinstance(command, FlyPath):
-            if not command.waypoints:
-                raise ValueError("FlyPath needs at least one waypoint")
-            pts = [np.array(w, dtype=np.float64) for w in command.waypoints]
-            if any(p.shape != (3,) or not np.all(np.isfinite(p)) for p in pts):
-                raise ValueError("FlyPath waypoints must be finite (x, y, z) triples")
-            self._uav.set_path(pts, command.speed_mps, command.yaw)
+        uav = self._flying()
+        if isinstance(command, FlyPath):  # FlyPath validates itself on construction
+            uav.set_path([np.array(w, dtype=np.float64) for w in command.waypoints], command.speed_mps, command.yaw)
         elif isinstance(command, Hover):
-            self._uav.set_path([], 0.0)
+            uav.set_path([], uav.limits.max_speed_mps)
         else:
             raise TypeError(f"unknown command {command!r}")
 
@@ -116,16 +118,16 @@ class BuiltinSimulator:
 
     def step(self, dt: float) -> StepResult:
         """Advance simulated time by dt seconds; report KOZ entries/exits and collisions on the way."""
-        self._require()
-        if not dt >= 0:
-            raise ValueError(f"dt must be >= 0, got {dt}")
+        uav = self._flying()
+        if not (math.isfinite(dt) and dt >= 0):
+            raise ValueError(f"dt must be a finite number >= 0, got {dt}")
         events: list[KOZEvent] = []
         hits: list[Collision] = []
         n = max(1, int(math.ceil(dt / self.config.physics_dt_s))) if dt > 0 else 0
         for _ in range(n):
-            self._uav.step(dt / n)
+            uav.step(dt / n)
             self._t += dt / n
-            p = self._uav.state.position
+            p = uav.state.position
             now = self._kozs_at(float(p[0]), float(p[1]))
             for kid in sorted(now - self._inside):
                 events.append(KOZEvent(kid, self._t, float(p[0]), float(p[1]), entered=True))
@@ -136,25 +138,25 @@ class BuiltinSimulator:
             if colliding and not self._colliding:
                 hits.append(Collision(self._t, float(p[0]), float(p[1]), float(p[2])))
             self._colliding = colliding
-        return StepResult(self._t, self.pose, tuple(events), tuple(hits), idle=self._uav.idle)
+        return StepResult(self._t, uav.state.pose(), tuple(events), tuple(hits), idle=uav.idle)
 
     # -- sensing ----------------------------------------------------------------------------
     @property
     def time_s(self) -> float:
         return self._t
 
-    @property
     def pose(self) -> Pose:
-        return self._uav.state.pose()
+        """Current UAV pose."""
+        return self._flying().state.pose()
 
     def camera_pose(self) -> CameraPose:
-        p = self.pose
+        """The camera's pose: at the UAV, along its yaw, tilted by the gimbal pitch."""
+        p = self.pose()
         return CameraPose.from_angles(p.x, p.y, p.z, p.yaw, math.radians(self.config.gimbal_pitch_deg))
 
     def frame(self) -> Frame:
         """Render the camera frame at the current pose and time."""
-        frame = self.render(self.camera_pose(), pose=self.pose)
-        return frame
+        return self.render(self.camera_pose(), pose=self.pose())
 
     def render(self, camera: CameraPose, pose: Pose | None = None) -> Frame:
         """Render a frame from any camera pose (the current time; a new frame index)."""
@@ -183,3 +185,4 @@ class BuiltinSimulator:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        self._uav = None

@@ -21,6 +21,7 @@ class UAVLimits(BaseModel):
     max_climb_mps: float = Field(3.0, gt=0)
     max_yaw_rate_rps: float = Field(math.radians(90.0), gt=0)
     waypoint_tolerance_m: float = Field(1.0, gt=0)
+    corner_error_m: float = Field(1.0, gt=0, description="largest overshoot allowed at a path corner")
 
 
 @dataclass
@@ -36,25 +37,58 @@ class UAVState:
         return Pose(float(p[0]), float(p[1]), float(p[2]), float(self.yaw))
 
 
+_CROSS_TRACK_GAIN = 1.0  # 1/s: cross-track error (m) -> corrective velocity (m/s)
+
+
 def _wrap(a: float) -> float:
     return math.remainder(a, 2 * math.pi)
 
 
 class PointMassUAV:
-    """Follows a list of 3D waypoints at a commanded speed, stopping smoothly at the last one."""
+    """Follows 3D waypoints in order at a commanded speed, slowing for corners and stopping at the end.
+
+    The speed allowed at each waypoint keeps the overshoot of a turn by angle theta within
+    `corner_error_m` (v <= sqrt(e * a / 2) / sin(theta / 2)), and a backward pass makes every
+    waypoint's speed reachable by braking from the one before it.
+    """
 
     def __init__(self, state: UAVState, limits: UAVLimits) -> None:
         self.state = state
         self.limits = limits
         self.path: list[np.ndarray] = []
+        self._corner_speed: list[float] = []
+        self._segment_start = state.position.copy()
         self.speed = limits.max_speed_mps
         self.yaw_target: float | None = None
 
     def set_path(self, waypoints: list[np.ndarray], speed: float, yaw: float | None = None) -> None:
         """Fly through `waypoints` in order at up to `speed` m/s; `yaw` fixes the heading if given."""
         self.path = [np.asarray(w, dtype=np.float64) for w in waypoints]
+        self._segment_start = self.state.position.copy()
         self.speed = float(min(max(speed, 0.0), self.limits.max_speed_mps))
         self.yaw_target = yaw
+        self._corner_speed = self._plan_speeds()
+
+    def _plan_speeds(self) -> list[float]:
+        lim = self.limits
+        if not self.path:
+            return []
+        pts = [self.state.position.copy()] + self.path  # the turn at the first waypoint counts too
+        v = [self.speed] * len(pts)
+        v[-1] = 0.0
+        for i in range(1, len(pts) - 1):
+            a, b = pts[i] - pts[i - 1], pts[i + 1] - pts[i]
+            na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+            if na < 1e-9 or nb < 1e-9:
+                continue
+            theta = math.acos(max(-1.0, min(1.0, float(a @ b) / (na * nb))))
+            half = math.sin(theta / 2)
+            if half > 1e-6:
+                v[i] = min(v[i], math.sqrt(0.5 * lim.corner_error_m * lim.max_accel_mps2) / half)
+        for i in range(len(pts) - 2, -1, -1):  # each speed must be reachable by braking from the one before
+            seg = float(np.linalg.norm(pts[i + 1] - pts[i]))
+            v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2 * lim.max_accel_mps2 * seg))
+        return v[1:]
 
     @property
     def idle(self) -> bool:
@@ -63,28 +97,46 @@ class PointMassUAV:
     def step(self, dt: float) -> None:
         """Advance by dt seconds (one Euler step; call with dt <= 0.1 s)."""
         s, lim = self.state, self.limits
-        while self.path and np.linalg.norm(self.path[0] - s.position) < lim.waypoint_tolerance_m and len(self.path) > 1:
-            self.path.pop(0)
+        while len(self.path) > 1 and np.linalg.norm(self.path[0] - s.position) < lim.waypoint_tolerance_m:
+            self._segment_start = self.path.pop(0)
+            self._corner_speed.pop(0)
+        desired = np.zeros(3)
+        axis: np.ndarray | None = None
         if self.path:
-            target = self.path[0]
-            to = target - s.position
+            to = self.path[0] - s.position
             dist = float(np.linalg.norm(to))
-            remaining = dist + sum(float(np.linalg.norm(b - a)) for a, b in zip(self.path, self.path[1:]))
             if len(self.path) == 1 and dist < 0.05 and np.linalg.norm(s.velocity) < 0.2:
                 self.path.clear()
-                desired = np.zeros(3)
+                self._corner_speed.clear()
             else:
-                v = min(self.speed, math.sqrt(2.0 * lim.max_accel_mps2 * max(remaining - 0.02, 0.0)))
-                desired = to / max(dist, 1e-9) * v
-        else:
-            desired = np.zeros(3)
+                v_end = self._corner_speed[0]
+                seg = self.path[0] - self._segment_start
+                if float(np.linalg.norm(seg)) > 1e-6:
+                    axis = seg / np.linalg.norm(seg)
+                    ahead = float(to @ axis)  # signed: negative once past the waypoint
+                    v = min(self.speed, math.sqrt(v_end ** 2 + 2.0 * lim.max_accel_mps2 * max(abs(ahead) - 0.02, 0.0)))
+                    cross = -(to - ahead * axis)  # steer back onto the segment
+                    desired = axis * math.copysign(v, ahead) - _CROSS_TRACK_GAIN * cross
+                else:
+                    v = min(self.speed, math.sqrt(v_end ** 2 + 2.0 * lim.max_accel_mps2 * max(dist - 0.02, 0.0)))
+                    desired = to / max(dist, 1e-9) * v
         if abs(desired[2]) > lim.max_climb_mps:
             desired *= lim.max_climb_mps / abs(desired[2])
         dv = desired - s.velocity
-        max_dv = lim.max_accel_mps2 * dt
-        n = float(np.linalg.norm(dv))
-        if n > max_dv:
-            dv *= max_dv / n
+        budget = lim.max_accel_mps2 * dt
+        if axis is not None:  # cancel cross-track velocity first, then speed up or brake along the path
+            along = (dv @ axis) * axis
+            perp = dv - along
+            n_perp = float(np.linalg.norm(perp))
+            if n_perp > budget:
+                perp *= budget / n_perp
+            rest = math.sqrt(max(budget ** 2 - float(perp @ perp), 0.0))
+            n_along = float(np.linalg.norm(along))
+            if n_along > rest:
+                along *= rest / n_along
+            dv = perp + along
+        elif float(np.linalg.norm(dv)) > budget:
+            dv *= budget / float(np.linalg.norm(dv))
         s.velocity = s.velocity + dv
         s.position = s.position + s.velocity * dt
         horiz = float(np.hypot(s.velocity[0], s.velocity[1]))
