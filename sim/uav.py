@@ -20,7 +20,7 @@ class UAVLimits(BaseModel):
     max_accel_mps2: float = Field(3.0, gt=0)
     max_climb_mps: float = Field(3.0, gt=0)
     max_yaw_rate_rps: float = Field(math.radians(90.0), gt=0)
-    waypoint_tolerance_m: float = Field(1.0, gt=0)
+    waypoint_tolerance_m: float = Field(0.5, gt=0)
     corner_error_m: float = Field(1.0, gt=0, description="largest overshoot allowed at a path corner")
 
 
@@ -38,6 +38,7 @@ class UAVState:
 
 
 _CROSS_TRACK_GAIN = 1.0  # 1/s: cross-track error (m) -> corrective velocity (m/s)
+_SHARE = 0.8  # share of the acceleration for the first need (braking, else cross-track), the rest for the other
 
 
 def _wrap(a: float) -> float:
@@ -48,8 +49,11 @@ class PointMassUAV:
     """Follows 3D waypoints in order at a commanded speed, slowing for corners and stopping at the end.
 
     The speed allowed at each waypoint keeps the overshoot of a turn by angle theta within
-    `corner_error_m` (v <= sqrt(e * a / 2) / sin(theta / 2)), and a backward pass makes every
-    waypoint's speed reachable by braking from the one before it.
+    `corner_error_m` (v <= sqrt(e * a' / 2) / sin(theta / 2)), and a backward pass makes every
+    waypoint's speed reachable by braking from the one before it, at a' = 0.8 of the acceleration
+    limit. Each step spends that share on the first need (braking to the profile, else steering
+    back onto the segment) and the rest on the other; a waypoint is passed when the UAV is within
+    `waypoint_tolerance_m` of it or beyond its end of the segment.
     """
 
     def __init__(self, state: UAVState, limits: UAVLimits) -> None:
@@ -63,7 +67,11 @@ class PointMassUAV:
 
     def set_path(self, waypoints: list[np.ndarray], speed: float, yaw: float | None = None) -> None:
         """Fly through `waypoints` in order at up to `speed` m/s; `yaw` fixes the heading if given."""
-        self.path = [np.asarray(w, dtype=np.float64) for w in waypoints]
+        self.path = []
+        for w in waypoints:  # repeated waypoints would hide the turn they make
+            p = np.asarray(w, dtype=np.float64)
+            if not self.path or float(np.linalg.norm(p - self.path[-1])) > 1e-3:
+                self.path.append(p)
         self._segment_start = self.state.position.copy()
         self.speed = float(min(max(speed, 0.0), self.limits.max_speed_mps))
         self.yaw_target = yaw
@@ -84,10 +92,10 @@ class PointMassUAV:
             theta = math.acos(max(-1.0, min(1.0, float(a @ b) / (na * nb))))
             half = math.sin(theta / 2)
             if half > 1e-6:
-                v[i] = min(v[i], math.sqrt(0.5 * lim.corner_error_m * lim.max_accel_mps2) / half)
+                v[i] = min(v[i], math.sqrt(0.5 * lim.corner_error_m * _SHARE * lim.max_accel_mps2) / half)
         for i in range(len(pts) - 2, -1, -1):  # each speed must be reachable by braking from the one before
             seg = float(np.linalg.norm(pts[i + 1] - pts[i]))
-            v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2 * lim.max_accel_mps2 * seg))
+            v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2 * _SHARE * lim.max_accel_mps2 * seg))
         return v[1:]
 
     @property
@@ -97,7 +105,11 @@ class PointMassUAV:
     def step(self, dt: float) -> None:
         """Advance by dt seconds (one Euler step; call with dt <= 0.1 s)."""
         s, lim = self.state, self.limits
-        while len(self.path) > 1 and np.linalg.norm(self.path[0] - s.position) < lim.waypoint_tolerance_m:
+        while len(self.path) > 1:  # passed (or reached) the current waypoint: on to the next segment
+            seg = self.path[0] - self._segment_start
+            passed = float((s.position - self._segment_start) @ seg) >= float(seg @ seg)
+            if not (passed or np.linalg.norm(self.path[0] - s.position) < lim.waypoint_tolerance_m):
+                break
             self._segment_start = self.path.pop(0)
             self._corner_speed.pop(0)
         desired = np.zeros(3)
@@ -114,27 +126,31 @@ class PointMassUAV:
                 if float(np.linalg.norm(seg)) > 1e-6:
                     axis = seg / np.linalg.norm(seg)
                     ahead = float(to @ axis)  # signed: negative once past the waypoint
-                    v = min(self.speed, math.sqrt(v_end ** 2 + 2.0 * lim.max_accel_mps2 * max(abs(ahead) - 0.02, 0.0)))
+                    v = min(self.speed, math.sqrt(v_end ** 2 + 2.0 * _SHARE * lim.max_accel_mps2
+                                                  * max(abs(ahead) - 0.02, 0.0)))
                     cross = -(to - ahead * axis)  # steer back onto the segment
                     desired = axis * math.copysign(v, ahead) - _CROSS_TRACK_GAIN * cross
                 else:
-                    v = min(self.speed, math.sqrt(v_end ** 2 + 2.0 * lim.max_accel_mps2 * max(dist - 0.02, 0.0)))
+                    v = min(self.speed, math.sqrt(v_end ** 2 + 2.0 * _SHARE * lim.max_accel_mps2
+                                                  * max(dist - 0.02, 0.0)))
                     desired = to / max(dist, 1e-9) * v
         if abs(desired[2]) > lim.max_climb_mps:
             desired *= lim.max_climb_mps / abs(desired[2])
         dv = desired - s.velocity
         budget = lim.max_accel_mps2 * dt
-        if axis is not None:  # cancel cross-track velocity first, then speed up or brake along the path
+        if axis is not None:
             along = (dv @ axis) * axis
             perp = dv - along
-            n_perp = float(np.linalg.norm(perp))
-            if n_perp > budget:
-                perp *= budget / n_perp
-            rest = math.sqrt(max(budget ** 2 - float(perp @ perp), 0.0))
-            n_along = float(np.linalg.norm(along))
-            if n_along > rest:
-                along *= rest / n_along
-            dv = perp + along
+            braking = float(dv @ axis) < 0.0 and float(s.velocity @ axis) > 0.0
+            first, second = (along, perp) if braking else (perp, along)  # braking to the profile comes first
+            n_first = float(np.linalg.norm(first))
+            if n_first > _SHARE * budget:
+                first = first * (_SHARE * budget / n_first)
+            rest = math.sqrt(max(budget ** 2 - float(first @ first), 0.0))
+            n_second = float(np.linalg.norm(second))
+            if n_second > rest:
+                second = second * (rest / n_second)
+            dv = first + second
         elif float(np.linalg.norm(dv)) > budget:
             dv *= budget / float(np.linalg.norm(dv))
         s.velocity = s.velocity + dv
