@@ -158,8 +158,18 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("neusis")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="neusis", description="NEUSIS: neuro-symbolic UAV search toolkit.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     scen = sub.add_parser("scenario", help="generate, validate and show scenario files",
                           description="Scenario files (format neusis-scenario/1).")

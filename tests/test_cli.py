@@ -1,0 +1,73 @@
+"""The `neusis` command line end to end: generate, show, render, help and bad arguments."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+
+def neusis(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "neusis", *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def scenario_file(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("cli") / "scenario.json"
+    r = neusis("scenario", "generate", "--seed", "50000", "--eois", "2", "--aois", "3", "--kozs", "1", "-o", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "2 EOIs" in r.stdout and "3 AOIs" in r.stdout and "1 KOZs" in r.stdout
+    return out
+
+
+def test_show_writes_a_png_and_lists_the_eois(scenario_file: Path, tmp_path: Path) -> None:
+    png = tmp_path / "bev.png"
+    r = neusis("scenario", "show", str(scenario_file), "-o", str(png))
+    assert r.returncode == 0, r.stderr
+    assert "eoi1" in r.stdout and "eoi2" in r.stdout and str(png) in r.stdout
+    img = cv2.imread(str(png))
+    assert img is not None and img.shape[0] > 500 and img.shape[1] > 500
+
+
+def test_render_writes_every_image(scenario_file: Path, tmp_path: Path) -> None:
+    r = neusis("render", "--scenario", str(scenario_file), "--pose=0,0,30,0.5,-0.9", "--out", str(tmp_path),
+               "--width", "160", "--height", "120", "--weather", "fog")
+    assert r.returncode == 0, r.stderr
+    depth = np.load(tmp_path / "depth.npy")
+    seg = np.load(tmp_path / "seg.npy")
+    assert depth.shape == (120, 160) and depth.dtype == np.float32 and np.isfinite(depth).all()
+    assert seg.shape == (120, 160) and seg.dtype == np.int32 and (seg > 0).all()
+    for name in ("rgb.png", "depth.png", "seg.png"):
+        img = cv2.imread(str(tmp_path / name))
+        assert img is not None and img.shape == (120, 160, 3)
+    meta = json.loads((tmp_path / "frame.json").read_text())
+    assert meta["intrinsics"]["fx"] == pytest.approx(80.0)
+    assert meta["objects"], "frame.json names the visible objects"
+
+
+@pytest.mark.parametrize("args,phrase", [
+    (["scenario", "generate", "--seed", "1", "--eois", "9", "-o", "x.json"], "--eois 9 is outside [1, 4]"),
+    (["scenario", "generate", "--seed", "1", "--aois", "1", "-o", "x.json"], "--aois 1 is outside [2, 6]"),
+    (["render", "--scenario", "missing.json", "--pose=0,0,30,0,-1", "--out", "o"], "cannot read"),
+])
+def test_bad_arguments_exit_2_with_one_line(args: list[str], phrase: str, tmp_path: Path) -> None:
+    r = subprocess.run([sys.executable, "-m", "neusis", *args], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 2
+    assert phrase in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_bad_pose_is_a_usage_error(scenario_file: Path, tmp_path: Path) -> None:
+    r = neusis("render", "--scenario", str(scenario_file), "--pose", "0,0", "--out", str(tmp_path))
+    assert r.returncode == 2 and "x,y,z,yaw,pitch" in r.stderr
+
+
+@pytest.mark.parametrize("sub", [[], ["scenario"], ["scenario", "generate"], ["scenario", "validate"],
+                                 ["scenario", "show"], ["render"]])
+def test_every_command_has_help(sub: list[str]) -> None:
+    r = neusis(*sub, "--help")
+    assert r.returncode == 0 and "usage: neusis" in r.stdout
