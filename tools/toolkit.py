@@ -1,0 +1,112 @@
+"""Binding tools to backends: a `ToolConfig` picks one backend per tool; a `Toolkit` holds them."""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from .registry import BackendSpec, Registry, RegistryError
+
+#: Where the shipped perception weights live.
+WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+
+
+@dataclass(frozen=True)
+class ObjectInfo:
+    """Ground truth about one segmentation id, for oracle backends only."""
+
+    name: str
+    kind: str
+    car_type: str | None = None
+    car_color: str | None = None
+
+
+@dataclass(frozen=True)
+class ToolResources:
+    """What backends may need beyond their options: ground truth (oracles) and model locations."""
+
+    objects: Mapping[int, ObjectInfo] = field(default_factory=dict)
+    weights_dir: Path = WEIGHTS_DIR
+    checkpoint_dir: Path | None = None
+    device: str = "cpu"
+
+
+class ToolConfig(BaseModel):
+    """Which backend implements each tool, and the backends' options."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    backends: dict[str, str] = Field(default_factory=dict, description="tool name -> backend name")
+    options: dict[str, dict[str, Any]] = Field(default_factory=dict, description="'tool/backend' -> options")
+    modules: list[str] = Field(default_factory=list, description="extra modules with tools or backends")
+
+
+def _check_signature(tool_func: Callable[..., Any], impl: Callable[..., Any], where: str) -> None:
+    want = list(inspect.signature(tool_func).parameters)
+    got = list(inspect.signature(impl).parameters)
+    if got != want:
+        raise RegistryError(f"backend {where} takes ({', '.join(got)}) but the tool takes ({', '.join(want)})")
+
+
+class Toolkit:
+    """The tools as programs call them: `toolkit.find(frame, "car")`, or `toolkit.namespace()`."""
+
+    def __init__(self, config: ToolConfig | None = None, resources: ToolResources | None = None,
+                 registry: Registry | None = None) -> None:
+        self.config = config or ToolConfig()
+        self.resources = resources or ToolResources()
+        self.registry = registry or Registry.discover(extra=self.config.modules)
+        unknown = sorted(set(self.config.backends) - set(self.registry.tools))
+        if unknown:
+            raise RegistryError(f"configuration names unknown tool(s): {', '.join(unknown)}; "
+                                f"known: {', '.join(sorted(self.registry.tools))}")
+        self.choice: dict[str, str] = {}
+        self._bound: dict[str, Callable[..., Any]] = {}
+        for name, spec in self.registry.tools.items():
+            chosen = self.config.backends.get(name, spec.default_backend)
+            b = self.registry.backends.get((name, chosen))
+            if b is None:
+                raise RegistryError(f"tool '{name}' has no backend '{chosen}'; available: "
+                                    f"{', '.join(self.registry.backend_names(name)) or 'none'}")
+            self.choice[name] = chosen
+            self._bound[name] = self._instantiate(b)
+
+    def _instantiate(self, b: BackendSpec) -> Callable[..., Any]:
+        key = f"{b.tool}/{b.name}"
+        raw = self.config.options.get(key, {})
+        if b.options is None and raw:
+            raise RegistryError(f"backend {key} takes no options, got {sorted(raw)}")
+        options = b.options.model_validate(raw) if b.options is not None else None
+        tool_func = self.registry.tools[b.tool].func
+        if b.is_class:
+            impl = b.impl(options, self.resources)
+            _check_signature(tool_func, impl.__call__, key)
+            return impl
+        _check_signature(tool_func, b.impl, key)
+        return b.impl
+
+    def __getattr__(self, name: str) -> Callable[..., Any]:
+        bound = self.__dict__.get("_bound", {})
+        if name in bound:
+            return bound[name]
+        raise AttributeError(f"no tool named '{name}'")
+
+    def namespace(self) -> dict[str, Callable[..., Any]]:
+        """Every tool by name, bound to its backend: what a generated program may call."""
+        return dict(self._bound)
+
+    def reset(self) -> None:
+        """Forget per-mission state (tracks) in every backend that keeps some."""
+        for impl in self._bound.values():
+            reset = getattr(impl, "reset", None)
+            if callable(reset):
+                reset()
+
+    def describe(self) -> str:
+        """One line per tool: which backend implements it."""
+        return "\n".join(f"{n}: {self.choice[n]}" for n in sorted(self.choice))

@@ -1,0 +1,174 @@
+"""Typed values at the tool API's boundary: detections, masks, scored labels, tracks, 3D points."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+Box = tuple[float, float, float, float]
+"""Pixel box (x0, y0, x1, y1): x right, y down, edges in pixel units (pixel u spans [u, u + 1))."""
+
+
+def _check_box(box: Box) -> Box:
+    if len(box) != 4 or not all(math.isfinite(float(v)) for v in box):
+        raise ValueError(f"box must be 4 finite numbers (x0, y0, x1, y1), got {box!r}")
+    x0, y0, x1, y1 = (float(v) for v in box)
+    if not (x1 > x0 and y1 > y0):
+        raise ValueError(f"box must have x1 > x0 and y1 > y0, got {box!r}")
+    return (x0, y0, x1, y1)
+
+
+def box_iou(a: Box, b: Box) -> float:
+    """Intersection over union of two pixel boxes."""
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+@dataclass(frozen=True)
+class Detection:
+    """An object found in a frame: its pixel box, a confidence in [0, 1] and what was asked for."""
+
+    box: Box
+    score: float
+    label: str
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "box", _check_box(self.box))
+        if not (math.isfinite(self.score) and 0.0 <= self.score <= 1.0):
+            raise ValueError(f"detection score must be in [0, 1], got {self.score!r}")
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        x0, y0, x1, y1 = self.box
+        return ((x0 + x1) / 2, (y0 + y1) / 2)
+
+    @property
+    def width(self) -> float:
+        return self.box[2] - self.box[0]
+
+    @property
+    def height(self) -> float:
+        return self.box[3] - self.box[1]
+
+    def iou(self, other: "Detection") -> float:
+        return box_iou(self.box, other.box)
+
+
+@dataclass(frozen=True, eq=False)
+class Mask:
+    """A binary pixel mask (H x W bool) of one object."""
+
+    pixels: np.ndarray
+
+    def __post_init__(self) -> None:
+        if self.pixels.ndim != 2 or self.pixels.dtype != np.bool_:
+            raise ValueError(f"mask must be a 2-D bool array, got {self.pixels.dtype} {self.pixels.shape}")
+
+    @property
+    def area(self) -> int:
+        return int(self.pixels.sum())
+
+    @property
+    def box(self) -> Box | None:
+        """Tight pixel box of the mask, None when it is empty."""
+        rows, cols = np.any(self.pixels, axis=1), np.any(self.pixels, axis=0)
+        if not rows.any():
+            return None
+        y0, y1 = np.flatnonzero(rows)[[0, -1]]
+        x0, x1 = np.flatnonzero(cols)[[0, -1]]
+        return (float(x0), float(y0), float(x1 + 1), float(y1 + 1))
+
+
+@dataclass(frozen=True)
+class ScoredLabels(Mapping[str, float]):
+    """A probability for each label, summing to 1 (e.g. colour -> probability)."""
+
+    probs: Mapping[str, float]
+
+    def __post_init__(self) -> None:
+        if not self.probs:
+            raise ValueError("scored labels need at least one label")
+        values = [float(v) for v in self.probs.values()]
+        if not all(math.isfinite(v) and -1e-9 <= v <= 1 + 1e-9 for v in values):
+            raise ValueError(f"probabilities must be in [0, 1], got {dict(self.probs)!r}")
+        if abs(sum(values) - 1.0) > 1e-6:
+            raise ValueError(f"probabilities must sum to 1, got {sum(values):.6f}")
+        object.__setattr__(self, "probs", dict(self.probs))
+
+    @classmethod
+    def from_scores(cls, labels: list[str], scores: np.ndarray | list[float], temperature: float = 1.0) -> "ScoredLabels":
+        """Softmax of raw scores (logits) over the labels."""
+        s = np.asarray(scores, dtype=np.float64) / temperature
+        if s.shape != (len(labels),):
+            raise ValueError(f"{len(labels)} labels but scores of shape {s.shape}")
+        e = np.exp(s - s.max())
+        p = e / e.sum()
+        return cls({lab: float(v) for lab, v in zip(labels, p)})
+
+    def __getitem__(self, label: str) -> float:
+        return self.probs[label]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.probs)
+
+    def __len__(self) -> int:
+        return len(self.probs)
+
+    def best(self) -> tuple[str, float]:
+        """The most probable label and its probability."""
+        label = max(self.probs, key=self.probs.__getitem__)
+        return label, self.probs[label]
+
+
+@dataclass(frozen=True)
+class Track:
+    """A tracked object: a stable id, its current box, frames since first seen, and this frame's match."""
+
+    id: int
+    box: Box
+    age: int
+    hits: int
+    time_since_update: int = 0
+    detection: Detection | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "box", _check_box(self.box))
+
+
+@dataclass(frozen=True, eq=False)
+class Point3D:
+    """An ENU position (m) with its 3 x 3 covariance (m^2), from `n_points` depth samples."""
+
+    xyz: np.ndarray
+    cov: np.ndarray
+    n_points: int = 1
+    method: str = ""
+    extras: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        xyz = np.asarray(self.xyz, dtype=np.float64).reshape(3)
+        cov = np.asarray(self.cov, dtype=np.float64).reshape(3, 3)
+        if not (np.all(np.isfinite(xyz)) and np.all(np.isfinite(cov))):
+            raise ValueError("Point3D needs a finite position and covariance")
+        if not np.allclose(cov, cov.T, atol=1e-9) or np.linalg.eigvalsh(cov).min() < -1e-9:
+            raise ValueError("Point3D covariance must be symmetric positive semi-definite")
+        object.__setattr__(self, "xyz", xyz)
+        object.__setattr__(self, "cov", cov)
+
+    @property
+    def x(self) -> float:
+        return float(self.xyz[0])
+
+    @property
+    def y(self) -> float:
+        return float(self.xyz[1])
+
+    @property
+    def z(self) -> float:
+        return float(self.xyz[2])
