@@ -51,9 +51,21 @@ def scenario_problems(scenario: Scenario, layout: Layout | None = None) -> list[
                 out.append(ScenarioError(f"mission.aois[{i}].priors.{eoi}", f"unknown EOI '{eoi}' "
                                          f"(EOIs: {', '.join(sorted(eoi_ids))})"))
     layout = layout or layout_for(scenario)
+    start_spot = Point(m.start.x, m.start.y).buffer(1.0)
+    blocker = layout.solid_at(start_spot)
+    if blocker is not None and (house := layout.house_at(start_spot)) is not None and m.start.z <= house.height:
+        out.append(ScenarioError("mission.start", f"({m.start.x}, {m.start.y}, {m.start.z}) is inside building "
+                                                  f"'{house.id}'"))
+    elif blocker is not None and m.start.z < 3.0:
+        out.append(ScenarioError("mission.start", f"({m.start.x}, {m.start.y}) is on '{blocker}' "
+                                                  "(a fence, hedge or tree trunk)"))
+    for i, k in enumerate(m.kozs):
+        if polygon_from_points(k.polygon).covers(Point(m.start.x, m.start.y)):
+            out.append(ScenarioError("mission.start", f"({m.start.x}, {m.start.y}) is inside KOZ '{k.id}'"))
     generated_ids = {c.id for c in layout.cars}
+    footprints = [car_spec(c).footprint() for c in w.cars]
     for i, c in enumerate(w.cars):
-        fp = car_spec(c).footprint()
+        fp = footprints[i]
         if c.id in generated_ids:
             out.append(ScenarioError(f"world.cars[{i}].id", f"duplicate id '{c.id}': a generated car has it "
                                      "(generated cars are named c001, c002, ...)"))
@@ -65,7 +77,6 @@ def scenario_problems(scenario: Scenario, layout: Layout | None = None) -> list[
         if house is not None:
             out.append(ScenarioError(f"world.cars[{i}]", f"car '{c.id}' at ({c.x}, {c.y}) is inside building "
                                      f"'{house.id}'"))
-    footprints = [car_spec(c).footprint() for c in w.cars]
     for j, c in enumerate(w.cars):
         for i in range(j):
             if footprints[j].intersects(footprints[i]):

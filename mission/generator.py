@@ -14,7 +14,7 @@ from .checks import check_scenario
 from .geometry import OrientedBox, world_bounds
 from .layout import CAR_DIMENSIONS, CarSpec, Layout, ParkingSlot, generate_layout
 from .schema import AOI, EOI, KOZ, Car, Mission, Scenario, Start, TimeOfDay, Weather, World
-from .vocabulary import CAR_COLORS, CAR_TYPES, NEIGHBOUR_COLORS
+from .vocabulary import CAR_COLORS, CAR_TYPES, NEIGHBOUR_COLORS, describe
 
 #: Seed ranges: training data, the project's evaluation suites, and reserved.
 TRAINING_SEEDS = range(0, 50000)
@@ -24,6 +24,7 @@ RESERVED_SEEDS_FROM = 60000
 EOI_RANGE = (1, 4)
 AOI_RANGE = (2, 6)
 KOZ_RANGE = (0, 4)
+SIZE_RANGE_M = (200.0, 2000.0)
 
 
 class GenerationError(RuntimeError):
@@ -44,11 +45,13 @@ class GeneratorRequest:
 
     def __post_init__(self) -> None:
         if not 0 <= self.seed < 2**32:
-            raise ValueError(f"seed {self.seed} is outside [0, 2^32)")
+            raise ValueError(f"seed: {self.seed} is outside [0, 2^32)")
         for name, value, (lo, hi) in (("eois", self.n_eois, EOI_RANGE), ("aois", self.n_aois, AOI_RANGE),
                                       ("kozs", self.n_kozs, KOZ_RANGE)):
             if value is not None and not lo <= value <= hi:
-                raise ValueError(f"--{name} {value} is outside [{lo}, {hi}]")
+                raise ValueError(f"{name}: {value} is outside [{lo}, {hi}]")
+        if not (math.isfinite(self.size_m) and SIZE_RANGE_M[0] <= self.size_m <= SIZE_RANGE_M[1]):
+            raise ValueError(f"size: {self.size_m} m is outside [{SIZE_RANGE_M[0]:g}, {SIZE_RANGE_M[1]:g}] m")
 
 
 def _type_word(rng: np.random.Generator, car_type: str) -> str:
@@ -108,29 +111,33 @@ class _Placer:
 def _place_aois(rng: np.random.Generator, n: int, size_m: float) -> list[Polygon] | None:
     inner = world_bounds(size_m).buffer(-8.0, join_style="mitre")
     polys: list[Polygon] = []
+    scale = min(1.0, size_m / 500.0)  # AOIs are 55-110 m across in a 500 m world, smaller in smaller ones
     for _ in range(400):
         if len(polys) == n:
             return polys
-        w, h = rng.uniform(55.0, 110.0), rng.uniform(55.0, 110.0)
+        w, h = rng.uniform(55.0, 110.0) * scale, rng.uniform(55.0, 110.0) * scale
         yaw = rng.uniform(-0.4, 0.4) if rng.random() < 0.5 else 0.0
-        half = size_m / 2 - 60.0
+        half = size_m / 2 - 60.0 * scale
         box = OrientedBox(rng.uniform(-half, half), rng.uniform(-half, half), yaw, w, h)
         poly = Polygon([(round(float(x), 1), round(float(y), 1)) for x, y in box.corners()])
-        if inner.contains(poly) and all(poly.distance(p) > 25.0 for p in polys):
+        if inner.contains(poly) and all(poly.distance(p) > 25.0 * scale for p in polys):
             polys.append(poly)
     return None
 
 
-def _place_start(rng: np.random.Generator, size_m: float, aois: list[Polygon]) -> Start:
+def _place_start(rng: np.random.Generator, size_m: float, aois: list[Polygon], layout: Layout,
+                 altitude_m: float) -> Start | None:
+    """A hover start at cruise altitude near a world edge, clear of AOIs and of anything standing."""
     h = size_m / 2 - 8.0
     for _ in range(200):
         side = int(rng.integers(4))
         s = rng.uniform(-h, h)
         x, y = [(s, -h), (h, s), (s, h), (-h, s)][side]
-        if all(p.distance(Point(x, y)) > 15.0 for p in aois):
-            return Start(x=round(float(x), 1), y=round(float(y), 1), z=0.0,
+        spot = Point(x, y)
+        if all(p.distance(spot) > 15.0 for p in aois) and layout.solid_at(spot.buffer(3.0)) is None:
+            return Start(x=round(float(x), 1), y=round(float(y), 1), z=altitude_m,
                          yaw=round(math.atan2(-y, -x), 3))
-    return Start(x=-h, y=-h, z=0.0, yaw=round(math.pi / 4, 3))
+    return None
 
 
 def _place_kozs(rng: np.random.Generator, n: int, aois: list[Polygon], start: Start,
@@ -197,7 +204,9 @@ def _attempt(rng: np.random.Generator, req: GeneratorRequest, layout: Layout, n_
     aois = _place_aois(rng, n_aois, req.size_m)
     if aois is None:
         return None
-    start = _place_start(rng, req.size_m, aois)
+    start = _place_start(rng, req.size_m, aois, layout, Mission.model_fields["altitude_m"].default)
+    if start is None:
+        return None
     kozs = _place_kozs(rng, n_kozs, aois, start, req.size_m)
     if kozs is None:
         return None
@@ -220,21 +229,22 @@ def _attempt(rng: np.random.Generator, req: GeneratorRequest, layout: Layout, n_
         truth_cars.append(car)
     for (car_type, color), prior in zip(picks, priors):
         for _ in range(int(rng.integers(1, 3))):  # same type and colour, outside every AOI
-            placer.place(car_type, color, inside=None, outside=all_aois.buffer(3.0))
+            if placer.place(car_type, color, inside=None, outside=all_aois.buffer(3.0)) is None:
+                return None
         near = [(t, color) for t in CAR_TYPES if t != car_type]
         near += [(car_type, c) for c in NEIGHBOUR_COLORS[color]]
         near = [n for n in near if n not in eoi_combos]
         for i in rng.permutation(len(near))[: int(rng.integers(1, 4))]:
             keys = list(prior)
             where = aois[keys[int(rng.integers(len(keys)))]]
-            placer.place(near[int(i)][0], near[int(i)][1], inside=where, outside=None)
+            if placer.place(near[int(i)][0], near[int(i)][1], inside=where, outside=None) is None:
+                return None
     # neutral ids, in random order, so that an id reveals nothing about the truth
     order = rng.permutation(len(placer.placed))
     names = {placer.placed[int(k)].id: f"x{n + 1:02d}" for n, k in enumerate(order)}
     cars = sorted((Car(id=names[c.id], type=c.type, color=c.color, x=c.x, y=c.y, yaw=c.yaw)  # type: ignore[arg-type]
                    for c in placer.placed), key=lambda c: c.id)
-    eois = [EOI(id=f"eoi{i + 1}", description=f"{'an' if color[0] in 'aeiou' else 'a'} {color} {_type_word(rng, t)}")
-            for i, (t, color) in enumerate(picks)]
+    eois = [EOI(id=f"eoi{i + 1}", description=describe(color, t, _type_word(rng, t))) for i, (t, color) in enumerate(picks)]
     aoi_models = [AOI(id=f"aoi{i + 1}", polygon=[(x, y) for x, y in p.exterior.coords[:-1]],
                       priors={f"eoi{e + 1}": priors[e][i] for e in range(n_eois) if i in priors[e]})
                   for i, p in enumerate(aois)]

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO, Callable
 
 from pydantic import ValidationError
 
@@ -69,6 +70,8 @@ def load_scenario(path: str | os.PathLike[str], check: bool = True) -> Scenario:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ScenarioError("(file)", f"cannot read: {exc.strerror or exc}", source=str(p)) from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError("(file)", f"not UTF-8 text (byte {exc.start}): {exc.reason}", source=str(p)) from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -82,19 +85,35 @@ def scenario_json(scenario: Scenario) -> str:
     return json.dumps(scenario.model_dump(mode="json"), indent=2) + "\n"
 
 
-def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
-    """Write text to `path` via a temporary file and a rename, so readers never see half a file."""
+def atomic_write(path: str | os.PathLike[str], write: Callable[[BinaryIO], None]) -> Path:
+    """Write a file via `write(fh)` into a temporary file beside it, fsync, then rename over `path`:
+    readers see the old file or the whole new one, never half of it. Returns the path."""
     p = Path(path)
+    if p.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a directory, not a file", str(p))
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
         os.chmod(tmp, 0o644)  # mkstemp makes 0600; give the file the usual permissions
         os.replace(tmp, p)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return p
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write bytes atomically (see `atomic_write`)."""
+    return atomic_write(path, lambda fh: fh.write(data))
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
+    """Write UTF-8 text atomically (see `atomic_write`)."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def save_scenario(scenario: Scenario, path: str | os.PathLike[str]) -> None:

@@ -270,7 +270,7 @@ def _lot(b: _Builder, origin: np.ndarray, eu: np.ndarray, ev: np.ndarray, fronta
         back = box(0.3, frontage - 0.3, depth - 0.3 - thick, depth - 0.3)
         side = box(0.3, 0.3 + thick, setback + dd + 1.0, depth - 0.3 - thick)
         for bb in (back, side):
-            if bb.length > 1.0 and bb.width > 0.05:
+            if max(bb.length, bb.width) > 1.0 and min(bb.length, bb.width) > 0.05:
                 b.barriers.append(Barrier(f"b{len(b.barriers) + 1:03d}", kind, bb, float(height), color))
     house_poly = hb.polygon().buffer(1.2)
     drive_poly = box(du0, du0 + 3.6, 0.0, drive_len).polygon()

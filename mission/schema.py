@@ -43,8 +43,8 @@ class Start(_Strict):
 
     x: float
     y: float
-    z: float = 0.0
-    yaw: float = 0.0
+    z: Annotated[float, Field(ge=0.0, le=120.0)] = 0.0
+    yaw: Annotated[float, Field(ge=-10.0, le=10.0)] = 0.0
 
 
 class EOI(_Strict):
@@ -93,7 +93,7 @@ class World(_Strict):
     """What the simulator builds."""
 
     seed: Annotated[int, Field(ge=0, lt=2**32)]
-    size_m: Annotated[float, Field(ge=100, le=2000)] = 500.0
+    size_m: Annotated[float, Field(ge=100, le=2000)] = 500.0  # the generator needs >= 200 m
     weather: Weather = "clear"
     time_of_day: TimeOfDay = "day"
     generate: bool = True

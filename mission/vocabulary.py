@@ -82,7 +82,7 @@ def named_attributes(description: str) -> NamedAttributes:
     return NamedAttributes(colors=colors, types=types)
 
 
-def describe(color: str, car_type: str) -> str:
-    """The canonical description of a car: 'a red SUV', 'a white sedan'."""
+def describe(color: str, car_type: str, type_word: str | None = None) -> str:
+    """A description of a car: 'a red SUV', 'an orange sedan' (type_word replaces the type's name)."""
     article = "an" if color[0] in "aeiou" else "a"
-    return f"{article} {color} {'SUV' if car_type == 'suv' else car_type}"
+    return f"{article} {color} {type_word or ('SUV' if car_type == 'suv' else car_type)}"

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 import textwrap
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -30,6 +29,7 @@ from matplotlib.transforms import Bbox
 
 import mission
 from mission.geometry import OrientedBox
+from mission.io import atomic_write
 from mission.layout import CarSpec
 from mission.vocabulary import PAINT_RGB, named_attributes
 
@@ -355,14 +355,4 @@ def draw_scenario(scenario: mission.Scenario, out_path: str | Path, show_truth: 
 
 
 def _save_atomic(canvas: FigureCanvasAgg, out: Path) -> Path:
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            canvas.print_png(fh)
-        os.chmod(tmp, 0o644)  # mkstemp makes it owner-only; a plot is for everyone to read
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
+    return atomic_write(out, canvas.print_png)

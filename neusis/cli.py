@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
 from pathlib import Path
 from typing import Callable, Sequence
 
+from pydantic import ValidationError
+
 from mission import (GenerationError, GeneratorRequest, ScenarioError, generate_scenario, load_scenario,
                      resolve_world, save_scenario)
-from mission.io import atomic_write_text
 
 EXIT_BAD_INPUT = 2
 
@@ -43,7 +43,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         request = GeneratorRequest(seed=args.seed, weather=args.weather, time_of_day=args.time_of_day,
                                    n_eois=args.eois, n_aois=args.aois, n_kozs=args.kozs, size_m=args.size)
     except ValueError as exc:
-        raise CLIError(str(exc)) from None
+        raise CLIError(f"--{exc}") from None
     t0 = time.perf_counter()
     scenario = generate_scenario(request)
     save_scenario(scenario, args.output)
@@ -111,7 +111,8 @@ def _parse_pose(text: str) -> tuple[float, float, float, float, float]:
 
 def _add_render(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("render", help="render one camera frame of a scenario",
-                       description="Render RGB, depth and instance segmentation from a camera pose. Writes "
+                       description="Render RGB, depth and instance segmentation from a camera pose (640x480 by "
+                                   "default; write --pose=-60,150,30,0,-0.9 with '=' when x is negative). Writes "
                                    "rgb.png, depth.png (colour-mapped), depth.npy (float32 metres, planar; inf = "
                                    "sky), seg.png (one colour per object), seg.npy and frame.json.")
     p.add_argument("--scenario", required=True, help="scenario JSON file")
@@ -143,8 +144,11 @@ def _cmd_render(args: argparse.Namespace) -> int:
     try:
         config = SimConfig(width=args.width, height=args.height, hfov_deg=args.hfov, segmentation=True,
                            sensor_noise=not args.no_noise)
-    except ValueError as exc:
-        raise CLIError(str(exc).replace("\n", " ")) from None
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        raise CLIError(f"--{'-'.join(str(p) for p in e['loc'])}: {e['msg']}") from None
+    if args.pose[2] <= 0:
+        raise CLIError(f"--pose: the camera must be above the ground (z > 0), got z = {args.pose[2]}")
     sim = BuiltinSimulator(config)
     sim.reset(scenario)
     x, y, z, yaw, pitch = args.pose
@@ -190,6 +194,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return func(args)
     except (ScenarioError, CLIError, GenerationError) as exc:
         print(f"neusis: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:  # an unwritable output path, a directory given as a file, ...
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"neusis: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("neusis: interrupted", file=sys.stderr)

@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 
 from mission.frame import Frame
+from mission.io import atomic_write, atomic_write_bytes, atomic_write_text
 
 
 def depth_to_color(depth: np.ndarray, max_depth_m: float = 200.0) -> np.ndarray:
@@ -31,10 +32,10 @@ def seg_to_color(seg: np.ndarray) -> np.ndarray:
 
 
 def _write_png(path: Path, rgb: np.ndarray) -> None:
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    if not cv2.imwrite(str(tmp), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
-        raise OSError(f"could not write {path}")
-    tmp.replace(path)
+    ok, data = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise OSError(f"could not encode {path}")
+    atomic_write_bytes(path, data.tobytes())
 
 
 def write_frame_images(frame: Frame, out_dir: Path, object_names: dict[int, str] | None = None) -> list[Path]:
@@ -43,7 +44,7 @@ def write_frame_images(frame: Frame, out_dir: Path, object_names: dict[int, str]
     paths = [out_dir / "rgb.png", out_dir / "depth.png", out_dir / "depth.npy"]
     _write_png(paths[0], frame.rgb)
     _write_png(paths[1], depth_to_color(frame.depth))
-    np.save(paths[2], frame.depth)
+    atomic_write(paths[2], lambda fh: np.save(fh, frame.depth))
     meta: dict[str, object] = {
         "index": frame.index, "t": frame.t,
         "pose": {"x": frame.pose.x, "y": frame.pose.y, "z": frame.pose.z, "yaw": frame.pose.yaw},
@@ -55,12 +56,9 @@ def write_frame_images(frame: Frame, out_dir: Path, object_names: dict[int, str]
     if frame.seg is not None:
         paths += [out_dir / "seg.png", out_dir / "seg.npy"]
         _write_png(paths[3], seg_to_color(frame.seg))
-        np.save(paths[4], frame.seg)
+        atomic_write(paths[4], lambda fh: np.save(fh, frame.seg))
         if object_names is not None:
             visible = sorted(int(i) for i in np.unique(frame.seg) if i)
             meta["objects"] = {str(i): object_names.get(i, "?") for i in visible}
-    paths.append(out_dir / "frame.json")
-    tmp = out_dir / ".frame.json.tmp"
-    tmp.write_text(json.dumps(meta, indent=2) + "\n")
-    tmp.replace(paths[-1])
+    paths.append(atomic_write_text(out_dir / "frame.json", json.dumps(meta, indent=2) + "\n"))
     return paths

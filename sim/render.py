@@ -18,6 +18,8 @@ from .scene import SceneMesh
 
 _LAMP_RGB = np.array([1.0, 0.74, 0.42], dtype=np.float32)
 _LAMP_RADIUS_M = 7.0
+_SHADOW_MAX_TEXELS = 8_000_000
+_SHADOW_CHUNK_RAYS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -35,7 +37,7 @@ def _mat3(a: np.ndarray, m: np.ndarray) -> np.ndarray:
 
 
 class _ShadowMap:
-    """Orthographic depth map seen from the sun, for hard shadows on every surface."""
+    """Orthographic depth map seen from the sun, for shadows on every surface (soft-edged by 2x2 PCF)."""
 
     def __init__(self, scene: rtcs.EmbreeScene, sun: np.ndarray, half: float, top: float, res: float) -> None:
         s = sun / np.linalg.norm(sun)
@@ -45,14 +47,20 @@ class _ShadowMap:
         corners = np.array([[x, y, z] for x in (-half, half) for y in (-half, half) for z in (0.0, top)])
         a, b, c = corners @ e1, corners @ e2, corners @ s
         self.basis = np.stack([e1, e2, s]).astype(np.float32)
+        span_a, span_b = a.max() - a.min(), b.max() - b.min()
+        res = max(res, math.sqrt(span_a * span_b / _SHADOW_MAX_TEXELS))  # big worlds get coarser texels
         self.a0, self.b0, self.res = a.min(), b.min(), res
-        na, nb = int(math.ceil((a.max() - a.min()) / res)), int(math.ceil((b.max() - b.min()) / res))
-        ga, gb = np.meshgrid(self.a0 + (np.arange(na) + 0.5) * res, self.b0 + (np.arange(nb) + 0.5) * res)
+        na, nb = int(math.ceil(span_a / res)), int(math.ceil(span_b / res))
         cmax = c.max() + 5.0
-        origins = (ga.reshape(-1, 1) * e1 + gb.reshape(-1, 1) * e2 + cmax * s).astype(np.float32)
-        dirs = np.broadcast_to(-s.astype(np.float32), origins.shape).copy()
-        hit = scene.run(origins, dirs, output=1)
-        depth = np.where(hit["primID"] >= 0, cmax - hit["tfar"], -np.inf).astype(np.float32)
+        depth = np.empty(na * nb, dtype=np.float32)
+        direction = -s.astype(np.float32)
+        rows_per_chunk = max(1, _SHADOW_CHUNK_RAYS // na)
+        for r0 in range(0, nb, rows_per_chunk):  # bounded memory whatever the world size
+            r1 = min(nb, r0 + rows_per_chunk)
+            ga, gb = np.meshgrid(self.a0 + (np.arange(na) + 0.5) * res, self.b0 + (np.arange(r0, r1) + 0.5) * res)
+            origins = (ga.reshape(-1, 1) * e1 + gb.reshape(-1, 1) * e2 + cmax * s).astype(np.float32)
+            hit = scene.run(origins, np.broadcast_to(direction, origins.shape).copy(), output=1)
+            depth[r0 * na:r1 * na] = np.where(hit["primID"] >= 0, cmax - hit["tfar"], -np.inf)
         self.map = depth.reshape(nb, na)
 
     def shadowed(self, points: np.ndarray, cos_incidence: np.ndarray) -> np.ndarray:
@@ -151,7 +159,7 @@ class Renderer:
             self._lamps = self._lamp_map(street_lamps, world_half)
         self.threads = max(1, threads)
         self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="neusis-render")
-        self._rays: dict[tuple[int, int, float, float], np.ndarray] = {}
+        self._rays: dict[CameraIntrinsics, np.ndarray] = {}
         self._overlays: dict[tuple[int, int], _Overlays] = {}
 
     def _lamp_map(self, lamps: np.ndarray, half: float, res: float = 0.5) -> tuple[np.ndarray, float, float]:
@@ -167,12 +175,12 @@ class Renderer:
         return light * self.conditions.street_lights, -half, res
 
     def _camera_rays(self, intr: CameraIntrinsics) -> np.ndarray:
-        key = (intr.width, intr.height, intr.fx, intr.fy)
-        if key not in self._rays:
+        """Camera-frame rays with unit z (so that the hit distance is planar depth), one per pixel."""
+        if intr not in self._rays:
             u, v = np.meshgrid(np.arange(intr.width) + 0.5, np.arange(intr.height) + 0.5)
             d = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1)
-            self._rays[key] = d.reshape(-1, 3).astype(np.float32)
-        return self._rays[key]
+            self._rays[intr] = d.reshape(-1, 3).astype(np.float32)
+        return self._rays[intr]
 
     def render(self, camera: CameraPose, intr: CameraIntrinsics, frame_index: int = 0,
                noise: bool = True) -> RenderOutput:
@@ -238,8 +246,9 @@ class Renderer:
             color[sky] = hor + (zen - hor) * elev[:, None]
         depth = np.where(ok, t, np.float32(np.inf))
         img = color
-        if c.fog_density > 0:
-            trans = np.exp(np.float32(-c.fog_density) * np.minimum(depth, np.float32(1e4)))[:, None]
+        if c.fog_density > 0:  # extinction along the ray: planar depth times the ray's length
+            distance = np.minimum(depth, np.float32(1e4)) * np.sqrt((dirs * dirs).sum(axis=1))
+            trans = np.exp(np.float32(-c.fog_density) * distance)[:, None]
             img = img * trans + np.array(c.fog_rgb, np.float32) * (1.0 - trans)
         if c.saturation != 1.0:
             grey = img.mean(axis=1, keepdims=True)

@@ -114,7 +114,14 @@ class BuiltinSimulator:
             raise TypeError(f"unknown command {command!r}")
 
     def _kozs_at(self, x: float, y: float) -> set[str]:
-        return {kid for kid, poly in self._kozs if shapely.contains_xy(poly, x, y)}
+        return {kid for kid, poly in self._kozs if shapely.intersects_xy(poly, x, y)}
+
+    def _kozs_crossed(self, a: np.ndarray, b: np.ndarray) -> set[str]:
+        """KOZs that the straight sub-step from a to b touches (even where both ends are outside)."""
+        if not self._kozs or float(np.hypot(*(b[:2] - a[:2]))) < 1e-9:
+            return set()
+        seg = shapely.LineString([(float(a[0]), float(a[1])), (float(b[0]), float(b[1]))])
+        return {kid for kid, poly in self._kozs if poly.intersects(seg)}
 
     def step(self, dt: float) -> StepResult:
         """Advance simulated time by dt seconds; report KOZ entries/exits and collisions on the way."""
@@ -124,14 +131,17 @@ class BuiltinSimulator:
         events: list[KOZEvent] = []
         hits: list[Collision] = []
         n = max(1, int(math.ceil(dt / self.config.physics_dt_s))) if dt > 0 else 0
-        for _ in range(n):
+        t0 = self._t
+        for k in range(n):
+            before = uav.state.position.copy()
             uav.step(dt / n)
-            self._t += dt / n
+            self._t = t0 + dt * (k + 1) / n  # no drift from summing sub-steps
             p = uav.state.position
             now = self._kozs_at(float(p[0]), float(p[1]))
-            for kid in sorted(now - self._inside):
+            crossed = self._kozs_crossed(before, p) - now - self._inside  # clipped a corner in between
+            for kid in sorted((now - self._inside) | crossed):
                 events.append(KOZEvent(kid, self._t, float(p[0]), float(p[1]), entered=True))
-            for kid in sorted(self._inside - now):
+            for kid in sorted((self._inside - now) | crossed):
                 events.append(KOZEvent(kid, self._t, float(p[0]), float(p[1]), entered=False))
             self._inside = now
             colliding = bool(self._maps.occupancy.is_occupied(p[None])[0]) or p[2] < 0.0

@@ -134,6 +134,9 @@ class PointMassUAV:
                     v = min(self.speed, math.sqrt(v_end ** 2 + 2.0 * _SHARE * lim.max_accel_mps2
                                                   * max(dist - 0.02, 0.0)))
                     desired = to / max(dist, 1e-9) * v
+        n_des = float(np.linalg.norm(desired))
+        if n_des > self.speed:  # the cross-track term must not push the speed over the limit
+            desired *= self.speed / n_des
         if abs(desired[2]) > lim.max_climb_mps:
             desired *= lim.max_climb_mps / abs(desired[2])
         dv = desired - s.velocity

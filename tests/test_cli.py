@@ -51,8 +51,8 @@ def test_render_writes_every_image(scenario_file: Path, tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("args,phrase", [
-    (["scenario", "generate", "--seed", "1", "--eois", "9", "-o", "x.json"], "--eois 9 is outside [1, 4]"),
-    (["scenario", "generate", "--seed", "1", "--aois", "1", "-o", "x.json"], "--aois 1 is outside [2, 6]"),
+    (["scenario", "generate", "--seed", "1", "--eois", "9", "-o", "x.json"], "--eois: 9 is outside [1, 4]"),
+    (["scenario", "generate", "--seed", "1", "--aois", "1", "-o", "x.json"], "--aois: 1 is outside [2, 6]"),
     (["render", "--scenario", "missing.json", "--pose=0,0,30,0,-1", "--out", "o"], "cannot read"),
 ])
 def test_bad_arguments_exit_2_with_one_line(args: list[str], phrase: str, tmp_path: Path) -> None:

@@ -14,7 +14,7 @@ from typing import Any, Callable
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-from shapely.geometry import MultiPoint
+from shapely.geometry import MultiPoint, Point
 
 import mission
 from mission import ScenarioError
@@ -537,6 +537,8 @@ def test_convex_polygons_inside_world_are_accepted(pts):
     assume(hull.geom_type == "Polygon" and hull.area > 1.0)
     ring = [[float(x), float(y)] for x, y in hull.exterior.coords[:-1]]
     data = base_scenario()
+    start = data["mission"]["start"]
+    assume(not hull.buffer(1e-6).covers(Point(start["x"], start["y"])))  # a KOZ may not hold the start
     data["mission"]["aois"][0]["polygon"] = ring
     data["mission"]["kozs"][0]["polygon"] = ring
     scenario = mission.parse_scenario(data)
@@ -614,3 +616,20 @@ def test_car_with_non_finite_number(base, tmp_path, key, value):
     base["world"]["cars"][0][key] = value
     err = _load_text(tmp_path, base)
     assert err.field.startswith("world.cars[0]")
+
+
+def test_start_inside_a_building_is_rejected():
+    layout = mission.generate_layout(7)
+    house = layout.houses[0]
+    data = base_scenario()
+    data["world"].update(seed=7, generate=True)
+    data["mission"]["start"].update(x=house.box.cx, y=house.box.cy, z=1.0)
+    expect_error(data, "mission.start", "inside building")
+    data["mission"]["start"].update(z=house.height + 5.0)  # hovering above the roof is fine
+    mission.parse_scenario(data)
+
+
+def test_start_inside_a_koz_is_rejected():
+    data = base_scenario()
+    data["mission"]["kozs"][0]["polygon"] = [[-210.0, -210.0], [-190.0, -210.0], [-190.0, -190.0], [-210.0, -190.0]]
+    expect_error(data, "mission.start", "inside KOZ")

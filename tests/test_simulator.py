@@ -26,8 +26,8 @@ GEN_SEED = 50000
 
 def scenario(start: tuple[float, float, float] = (0.0, 0.0, 20.0), *, kozs: list[dict[str, Any]] | None = None,
              generate: bool = False, seed: int = 1, size_m: float = 300.0,
-             cars: list[dict[str, Any]] | None = None) -> mission.Scenario:
-    return mission.parse_scenario({
+             cars: list[dict[str, Any]] | None = None, check: bool = True) -> mission.Scenario:
+    return mission.parse_scenario(check=check, data={
         "format": "neusis-scenario/1",
         "mission": {
             "start": {"x": start[0], "y": start[1], "z": start[2], "yaw": 0.0},
@@ -278,7 +278,9 @@ def test_path_around_a_koz_reports_nothing(sim: BuiltinSimulator) -> None:
 
 
 def test_starting_inside_a_koz_reports_only_the_exit(sim: BuiltinSimulator) -> None:
-    sim.reset(scenario((50.0, 0.0, 20.0), kozs=[KOZ1]))
+    with pytest.raises(mission.ScenarioError, match="inside KOZ"):  # validation rejects such a start
+        scenario((50.0, 0.0, 20.0), kozs=[KOZ1])
+    sim.reset(scenario((50.0, 0.0, 20.0), kozs=[KOZ1], check=False))
     sim.command(FlyPath(((100.0, 0.0, 20.0),), 10.0))
     _, events, *_ = fly(sim, 10.0)
     assert [(e.koz_id, e.entered) for e in events] == [("koz1", False)]
@@ -302,17 +304,15 @@ def test_koz_event_iff_the_sampled_path_enters(x0, y0, w, h, sx, sy, ex, ey, spe
         pos, events, *_ = fly(s, duration)
     finally:
         s.close()
-    inside = shapely.contains_xy(poly, pos[:, 0], pos[:, 1])
-    entered_sampled = bool(np.any(inside[1:] & ~inside[:-1]))
+    flown = LineString([(float(x), float(y)) for x, y in pos[:, :2]])
+    touched = flown.intersects(poly)  # at physics sub-step resolution: corner clips count
     entries = [e for e in events if e.entered]
-    assert bool(entries) == entered_sampled
-    # every transition of the sampled path is reported, in order, alternating entry and exit
-    n_transitions = int(np.sum(inside[1:] != inside[:-1]))
-    assert len(events) == n_transitions
+    assert bool(entries) == touched
+    # entries and exits alternate, starting with an entry, and each is reported where it happened
     assert [e.entered for e in events] == [k % 2 == 0 for k in range(len(events))]
     assert all(e.koz_id == "k" for e in events)
     for e in events:
-        assert bool(shapely.contains_xy(poly, e.x, e.y)) == e.entered
+        assert poly.distance(Point(e.x, e.y)) <= speed * DT + 1e-6
     # independent of sampling: a path that crosses the box well inside must enter it, and one that stays
     # clear of it by more than the waypoint tolerance never does
     segment = LineString([(sx, sy), (ex, ey)])

@@ -1,0 +1,850 @@
+"""The perception benchmark (`neusis perception eval`): frame-level scores of tool configurations.
+
+Frames are rendered from evaluation seeds along a realistic flight: at the mission altitude with the
+default gimbal pitch, from the start to each AOI's centre and then a lawnmower sweep over that AOI,
+one frame every `STEP_M` metres (2 s of flight at 10 m/s). `--frames N` keeps N of those frames per
+seed and condition as windows of `--window` consecutive frames spread evenly along the flight (the
+tracker is reset at each window). Every configuration sees the same frames.
+
+Per frame and configuration the whole chain runs: find(frame, "car"), then for each detection
+segment, classify_object_attributes (the 8 colours), classify_object_types (sedan, suv) and
+project_to_3d(mask); then track(frame, detections); its wall time is the chain latency.
+
+Ground truth comes from the segmentation: a car is counted when at least `MIN_GT_PIXELS` of it are
+visible; its range is the camera-to-box-centre distance and its visibility the visible pixels over
+0.8 x the area of the hull of its projected 3D box (a silhouette does not fill its hull; the hull is
+not clipped to the frame, so a car cut by the frame edge counts as partly hidden; clipped to 1).
+A detection is a true positive when its 3D point is within `MATCH_RADIUS_M` of a counted car's box
+centre (greedy nearest first, one detection per car); a detection matched to a visible car below
+the pixel threshold is ignored (neither true nor false positive); the rest are false positives.
+
+Add a configuration by adding an entry to `PRESETS` (name -> (ToolConfig, description)); one whose
+backends or modules are not available is skipped with a note.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import cv2
+import numpy as np
+from shapely.geometry import LineString, Polygon
+
+from mission import EVALUATION_SEEDS, GeneratorRequest, atomic_write_text, generate_scenario
+from mission.frame import CameraPose, Frame
+from mission.layout import CarSpec
+from mission.schema import Scenario
+from mission.vocabulary import CAR_COLORS, CAR_TYPES
+from sim import BuiltinSimulator, SimConfig
+from tools.registry import Registry, RegistryError
+from tools.toolkit import ObjectInfo, ToolConfig, Toolkit, ToolResources
+from tools.types import Detection, Mask, Point3D
+
+FORMAT = "neusis-perception-eval/1"
+
+#: Flight: 10 m/s, a frame every 2 s.
+SPEED_MPS = 10.0
+FRAME_INTERVAL_S = 2.0
+STEP_M = SPEED_MPS * FRAME_INTERVAL_S
+#: Distance between the lawnmower's lanes over an AOI (the camera sees ~75 m across at its centre).
+LANE_SPACING_M = 40.0
+
+MATCH_RADIUS_M = 2.0
+MIN_GT_PIXELS = 10
+SILHOUETTE_FILL = 0.8
+VISIBILITY_SPLIT = 0.3
+RANGE_BANDS: tuple[tuple[str, float, float], ...] = (("0-30", 0.0, 30.0), ("30-60", 30.0, 60.0),
+                                                      ("60+", 60.0, math.inf))
+VISIBILITY_BANDS: tuple[tuple[str, float, float], ...] = (("<30%", 0.0, VISIBILITY_SPLIT),
+                                                           (">=30%", VISIBILITY_SPLIT, math.inf))
+
+WEATHERS = ("clear", "fog", "rain", "snow")
+TIMES_OF_DAY = ("day", "dusk", "night")
+#: Conditions evaluated when neither --weather, --time-of-day nor --conditions is given.
+DEFAULT_CONDITIONS: tuple[tuple[str, str], ...] = (("clear", "day"), ("fog", "day"), ("rain", "day"),
+                                                   ("snow", "day"), ("clear", "dusk"), ("clear", "night"))
+
+#: The issue's targets, for the default backends: clear day, car >= 30 % visible, within 60 m.
+TARGETS = {"recall": 0.90, "colour_accuracy": 0.95, "type_accuracy": 0.95, "loc_median_m": 1.0,
+           "latency_ms": 40.0}
+TARGET_CONDITION = "clear/day"
+TARGET_MAX_RANGE_M = 60.0
+
+_ORACLE = {"report_radius_m": 1000.0, "min_pixels": MIN_GT_PIXELS}
+
+#: Named tool configurations: name -> (ToolConfig, description). Add new ones here.
+PRESETS: dict[str, tuple[ToolConfig, str]] = {
+    "classical+zeroshot": (
+        ToolConfig(backends={"find": "classical", "segment": "classical", "classify_object_attributes": "zeroshot",
+                             "classify_object_types": "zeroshot", "track": "ocsort", "project_to_3d": "pointcloud"}),
+        "untrained ablation: OpenCV depth-geometry detector and segmenter, CIELAB-prototype colour, "
+        "height-based type, OC-SORT, masked point-cloud projection"),
+    "classical+zeroshot+bbox": (
+        ToolConfig(backends={"find": "classical", "segment": "classical", "classify_object_attributes": "zeroshot",
+                             "classify_object_types": "zeroshot", "track": "none", "project_to_3d": "bbox_center"}),
+        "baseline: as classical+zeroshot with bbox-centre projection and tracking off"),
+    "oracle": (
+        ToolConfig(backends={"find": "oracle", "segment": "oracle", "classify_object_attributes": "oracle",
+                             "classify_object_types": "oracle", "track": "ocsort", "project_to_3d": "pointcloud"},
+                   options={f"{t}/oracle": dict(_ORACLE) for t in ("find", "segment", "classify_object_attributes",
+                                                                 "classify_object_types")}),
+        "ground-truth perception from the segmentation (every car with >= 10 visible pixels), OC-SORT, "
+        "point-cloud projection"),
+}
+
+
+class EvalError(ValueError):
+    """Bad benchmark input (unknown configuration, seed outside the evaluation range...)."""
+
+
+# ----------------------------------------------------------------------------------------------- flight
+
+def _lawnmower(poly: Polygon, spacing_m: float) -> list[np.ndarray]:
+    """Lanes (pairs of points) parallel to the long side of the polygon's minimum rotated rectangle."""
+    rect = np.array(poly.minimum_rotated_rectangle.exterior.coords)[:4]
+    e0, e1 = rect[1] - rect[0], rect[2] - rect[1]
+    along, across = (e0, e1) if np.linalg.norm(e0) >= np.linalg.norm(e1) else (e1, e0)
+    la, lc = float(np.linalg.norm(along)), float(np.linalg.norm(across))
+    ua, uc = along / max(la, 1e-9), across / max(lc, 1e-9)
+    centre = rect.mean(axis=0)
+    n = max(1, math.ceil(lc / spacing_m))
+    lanes = []
+    for i in range(n):
+        off = (i + 0.5) * lc / n - lc / 2
+        mid = centre + off * uc
+        line = LineString([mid - (la / 2 + 1) * ua, mid + (la / 2 + 1) * ua]).intersection(poly)
+        if line.is_empty:
+            continue
+        pts = np.array([c for g in getattr(line, "geoms", [line]) for c in g.coords])
+        s = (pts - mid) @ ua
+        a, b = mid + s.min() * ua, mid + s.max() * ua
+        lanes.append([a, b] if i % 2 == 0 else [b, a])
+    return [p for lane in lanes for p in lane]
+
+
+def flight_path(scenario: Scenario, spacing_m: float = LANE_SPACING_M) -> np.ndarray:
+    """Waypoints (N x 2): the start, then for each AOI its centre and a lawnmower sweep over it."""
+    m = scenario.mission
+    pts: list[np.ndarray] = [np.array([m.start.x, m.start.y], dtype=np.float64)]
+    for aoi in m.aois:
+        poly = Polygon(aoi.polygon)
+        centre = np.array(poly.centroid.coords[0])
+        sweep = _lawnmower(poly, spacing_m)
+        if sweep:  # enter the sweep at the end nearest to where the UAV came from
+            options = [sweep, sweep[::-1]]
+            sweep = min(options, key=lambda s: float(np.linalg.norm(s[0] - pts[-1])))
+        pts += [centre] + sweep
+    out = [pts[0]]
+    for p in pts[1:]:
+        if np.linalg.norm(p - out[-1]) > 1e-6:
+            out.append(p)
+    return np.array(out)
+
+
+def flight_poses(scenario: Scenario, step_m: float = STEP_M, pitch_rad: float | None = None) -> list[CameraPose]:
+    """Camera poses every `step_m` metres along `flight_path`, at the mission altitude, facing the way flown."""
+    pitch = math.radians(SimConfig().gimbal_pitch_deg) if pitch_rad is None else pitch_rad
+    pts = flight_path(scenario)
+    z = scenario.mission.altitude_m
+    if len(pts) < 2:
+        return [CameraPose.from_angles(float(pts[0][0]), float(pts[0][1]), z, scenario.mission.start.yaw, pitch)]
+    seg = np.cumsum([0.0] + [float(np.linalg.norm(b - a)) for a, b in zip(pts, pts[1:])])
+    poses = []
+    for s in np.arange(0.0, seg[-1] + 1e-9, step_m):
+        i = min(int(np.searchsorted(seg, s, side="right")) - 1, len(pts) - 2)
+        f = (s - seg[i]) / max(seg[i + 1] - seg[i], 1e-9)
+        p = pts[i] + f * (pts[i + 1] - pts[i])
+        d = pts[i + 1] - pts[i]
+        poses.append(CameraPose.from_angles(float(p[0]), float(p[1]), z, math.atan2(d[1], d[0]), pitch))
+    return poses
+
+
+def select_frames(n_total: int, n: int, window: int) -> list[list[int]]:
+    """Windows of consecutive pose indices, n in all, spread evenly over the n_total poses."""
+    if n >= n_total:
+        return [list(range(n_total))] if n_total else []
+    window = max(1, window)
+    sizes = [window] * (n // window) + ([n % window] if n % window else [])
+    free = n_total - n
+    k = len(sizes)
+    out, used = [], 0
+    for i, size in enumerate(sizes):
+        start = used + (round(free * i / (k - 1)) if k > 1 else free // 2)
+        out.append(list(range(start, start + size)))
+        used += size
+    return out
+
+
+# ----------------------------------------------------------------------------------------------- ground truth
+
+def oracle_resources(sim: BuiltinSimulator) -> ToolResources:
+    """Segmentation id -> ObjectInfo (with the true type and colour of cars), for the oracle backends."""
+    cars = {c.id: c for c in sim.world.cars}
+    return ToolResources(objects={
+        o.id: ObjectInfo(o.name, o.kind, cars[o.name].type if o.kind == "car" else None,
+                         cars[o.name].color if o.kind == "car" else None) for o in sim.mesh.objects})
+
+
+@dataclass(frozen=True)
+class _CarTruth:
+    seg_id: int
+    spec: CarSpec
+    centre: np.ndarray   # box centre (3,)
+    corners: np.ndarray  # the 3D box's 8 corners (8 x 3)
+
+
+def _car_truths(sim: BuiltinSimulator) -> dict[int, _CarTruth]:
+    cars = {c.id: c for c in sim.world.cars}
+    out = {}
+    for o in sim.mesh.objects:
+        if o.kind != "car":
+            continue
+        c = cars[o.name]
+        fp = np.array(c.footprint().exterior.coords)[:4]
+        h = c.dimensions[2]
+        corners = np.vstack([np.column_stack([fp, np.zeros(4)]), np.column_stack([fp, np.full(4, h)])])
+        out[o.id] = _CarTruth(o.id, c, np.array(c.centre, dtype=np.float64), corners)
+    return out
+
+
+@dataclass(frozen=True)
+class VisibleCar:
+    """A car seen in a frame: its truth, visible pixels, range (m) and visibility fraction."""
+
+    truth: _CarTruth
+    pixels: int
+    range_m: float
+    visibility: float
+
+    @property
+    def counted(self) -> bool:
+        return self.pixels >= MIN_GT_PIXELS
+
+
+def hull_area_px(frame: Frame, corners: np.ndarray) -> float:
+    """Area (px^2) of the convex hull of the 3D points projected into the image (points behind dropped)."""
+    cam = frame.camera.world_to_camera(corners)
+    cam = cam[cam[:, 2] > 0.05]
+    if len(cam) < 3:
+        return 0.0
+    k = frame.intrinsics
+    uv = np.column_stack([k.fx * cam[:, 0] / cam[:, 2] + k.cx, k.fy * cam[:, 1] / cam[:, 2] + k.cy])
+    return float(cv2.contourArea(cv2.convexHull(uv.astype(np.float32))))
+
+
+def visible_cars(frame: Frame, truths: dict[int, _CarTruth]) -> list[VisibleCar]:
+    """Every car with at least one visible pixel in the frame's segmentation."""
+    if frame.seg is None:
+        raise ValueError("ground truth needs Frame.seg (SimConfig(segmentation=True))")
+    counts = np.bincount(frame.seg.ravel(), minlength=max(truths, default=0) + 1)
+    out = []
+    for sid, t in truths.items():
+        n = int(counts[sid])
+        if n == 0:
+            continue
+        area = SILHOUETTE_FILL * hull_area_px(frame, t.corners)
+        vis = min(1.0, n / area) if area > 0 else 1.0
+        out.append(VisibleCar(t, n, float(np.linalg.norm(t.centre - frame.camera.position)), float(vis)))
+    return out
+
+
+def match(points: Sequence[np.ndarray | None], cars: Sequence[VisibleCar],
+          radius_m: float = MATCH_RADIUS_M) -> dict[int, int]:
+    """Greedy nearest-first matching of detection points to car centres within radius: det index -> car index."""
+    pairs = []
+    for i, p in enumerate(points):
+        if p is None:
+            continue
+        for j, c in enumerate(cars):
+            d = float(np.linalg.norm(p - c.truth.centre))
+            if d <= radius_m:
+                pairs.append((d, i, j))
+    pairs.sort()
+    out: dict[int, int] = {}
+    taken: set[int] = set()
+    for _, i, j in pairs:
+        if i in out or j in taken:
+            continue
+        out[i] = j
+        taken.add(j)
+    return out
+
+
+# ----------------------------------------------------------------------------------------------- the chain
+
+@dataclass
+class _Item:
+    detection: Detection
+    mask: Mask | None
+    colour: str | None
+    car_type: str | None
+    point: np.ndarray | None
+
+
+def run_chain(kit: Toolkit, frame: Frame) -> tuple[list[_Item], dict[int, int], float, int]:
+    """find -> segment, classify (colour, type), project each detection -> track.
+
+    Returns the items, detection index -> track id, the chain's wall time (ms) and how many
+    backend calls raised ValueError (a failed step leaves its field None)."""
+    failures = 0
+    t0 = time.perf_counter()
+    dets = kit.find(frame, "car")
+    items = []
+    for d in dets:
+        try:
+            mask = kit.segment(frame, d)
+        except ValueError:
+            mask, failures = None, failures + 1
+        try:
+            colour = kit.classify_object_attributes(frame, d, list(CAR_COLORS)).best()[0]
+        except ValueError:
+            colour, failures = None, failures + 1
+        try:
+            car_type = kit.classify_object_types(frame, d, list(CAR_TYPES)).best()[0]
+        except ValueError:
+            car_type, failures = None, failures + 1
+        try:
+            point: np.ndarray | None = kit.project_to_3d(frame, mask if mask is not None else d).xyz
+        except ValueError:
+            point, failures = None, failures + 1
+        items.append(_Item(d, mask, colour, car_type, point))
+    tracks = kit.track(frame, dets)
+    ms = (time.perf_counter() - t0) * 1000
+    index = {id(d): i for i, d in enumerate(dets)}
+    track_of = {index[id(t.detection)]: t.id for t in tracks if t.detection is not None and id(t.detection) in index}
+    return items, track_of, ms, failures
+
+
+def _project(kit: Toolkit, frame: Frame, item: _Item, method: str) -> Point3D | None:
+    try:
+        return kit.project_to_3d(frame, item.mask if item.mask is not None else item.detection, method)
+    except ValueError:
+        return None
+
+
+# ----------------------------------------------------------------------------------------------- statistics
+
+@dataclass
+class _GTRecord:
+    range_m: float
+    visibility: float
+    tp: bool
+    colour: str
+    car_type: str
+    colour_pred: str | None = None
+    type_pred: str | None = None
+    err_pointcloud: float | None = None
+    err_bbox: float | None = None
+
+
+@dataclass
+class _Stats:
+    """What one configuration did under one condition (all seeds)."""
+
+    frames: int = 0
+    fp: int = 0
+    ignored: int = 0
+    failures: int = 0
+    id_switches: int = 0
+    gt: list[_GTRecord] = field(default_factory=list)
+    latency_ms: list[float] = field(default_factory=list)
+
+    def merge(self, other: "_Stats") -> None:
+        self.frames += other.frames
+        self.fp += other.fp
+        self.ignored += other.ignored
+        self.failures += other.failures
+        self.id_switches += other.id_switches
+        self.gt += other.gt
+        self.latency_ms += other.latency_ms
+
+
+def _ratio(a: int, b: int) -> float | None:
+    return a / b if b else None
+
+
+def _quantiles(v: list[float]) -> dict[str, Any]:
+    if not v:
+        return {"median": None, "p90": None, "n": 0}
+    return {"median": float(np.median(v)), "p90": float(np.percentile(v, 90)), "n": len(v)}
+
+
+def _confusion(pairs: Iterable[tuple[str, str | None]], labels: Sequence[str]) -> dict[str, Any]:
+    idx = {lab: i for i, lab in enumerate(labels)}
+    m = np.zeros((len(labels), len(labels) + 1), dtype=np.int64)
+    for truth, pred in pairs:
+        m[idx[truth], idx.get(pred, len(labels)) if pred is not None else len(labels)] += 1
+    out: dict[str, Any] = {"labels": list(labels), "rows": "truth", "columns": "prediction",
+                           "matrix": m[:, :-1].tolist()}
+    if m[:, -1].any():
+        out["unclassified"] = m[:, -1].tolist()
+    return out
+
+
+def _summary(s: _Stats) -> dict[str, Any]:
+    tp = [g for g in s.gt if g.tp]
+    n_gt, n_tp = len(s.gt), len(tp)
+    p, r = _ratio(n_tp, n_tp + s.fp), _ratio(n_tp, n_gt)
+    f1 = None if p is None or r is None else (2 * p * r / (p + r) if p + r > 0 else 0.0)
+
+    def band(key: Callable[[_GTRecord], float], bands: Sequence[tuple[str, float, float]]) -> dict[str, Any]:
+        out = {}
+        for name, lo, hi in bands:
+            sel = [g for g in s.gt if lo <= key(g) < hi]
+            k = sum(g.tp for g in sel)
+            out[name] = {"gt": len(sel), "tp": k, "recall": _ratio(k, len(sel))}
+        return out
+
+    return {
+        "frames": s.frames, "gt": n_gt, "tp": n_tp, "fp": s.fp, "fn": n_gt - n_tp, "ignored_detections": s.ignored,
+        "precision": p, "recall": r, "f1": f1,
+        "recall_by_range_m": band(lambda g: g.range_m, RANGE_BANDS),
+        "recall_by_visibility": band(lambda g: g.visibility, VISIBILITY_BANDS),
+        "colour_accuracy": _ratio(sum(g.colour_pred == g.colour for g in tp), n_tp),
+        "type_accuracy": _ratio(sum(g.type_pred == g.car_type for g in tp), n_tp),
+        "colour_confusion": _confusion(((g.colour, g.colour_pred) for g in tp), CAR_COLORS),
+        "type_confusion": _confusion(((g.car_type, g.type_pred) for g in tp), CAR_TYPES),
+        "loc_error_m": {"pointcloud": _quantiles([g.err_pointcloud for g in tp if g.err_pointcloud is not None]),
+                        "bbox_center": _quantiles([g.err_bbox for g in tp if g.err_bbox is not None])},
+        "id_switches": s.id_switches,
+        "id_switches_per_100_frames": _ratio(100 * s.id_switches, s.frames),
+        "latency_ms": _quantiles(s.latency_ms),
+        "backend_failures": s.failures,
+    }
+
+
+def _targets(s: _Stats) -> dict[str, Any]:
+    sel = [g for g in s.gt if g.visibility >= VISIBILITY_SPLIT and g.range_m <= TARGET_MAX_RANGE_M]
+    tp = [g for g in sel if g.tp]
+    loc = [g.err_pointcloud for g in tp if g.err_pointcloud is not None]
+    out: dict[str, Any] = {
+        "gt": len(sel), "tp": len(tp), "recall": _ratio(len(tp), len(sel)),
+        "colour_accuracy": _ratio(sum(g.colour_pred == g.colour for g in tp), len(tp)),
+        "type_accuracy": _ratio(sum(g.type_pred == g.car_type for g in tp), len(tp)),
+        "loc_median_m": float(np.median(loc)) if loc else None,
+        "latency_ms": float(np.median(s.latency_ms)) if s.latency_ms else None,
+    }
+    met = {}
+    for k, goal in TARGETS.items():
+        v = out[k]
+        met[k] = None if v is None else bool(v < goal if k == "loc_median_m" else
+                                             v <= goal if k == "latency_ms" else v >= goal)
+    out["met"] = met
+    return out
+
+
+# ----------------------------------------------------------------------------------------------- the benchmark
+
+def _log(stream: TextIO | None, text: str) -> None:
+    if stream is not None:
+        print(text, file=stream, flush=True)
+
+
+def available_configs(names: Sequence[str], registry: Registry | None = None) -> tuple[dict[str, ToolConfig], dict[str, str]]:
+    """The named presets whose backends exist, and a reason for each one skipped."""
+    unknown = [n for n in names if n not in PRESETS]
+    if unknown:
+        raise EvalError(f"unknown configuration(s) {', '.join(unknown)}; known: {', '.join(PRESETS)}")
+    base = registry or Registry.discover()
+    ok: dict[str, ToolConfig] = {}
+    skipped: dict[str, str] = {}
+    for n in names:
+        cfg = PRESETS[n][0]
+        try:
+            reg = Registry.discover(extra=cfg.modules) if cfg.modules else base
+        except RegistryError as exc:
+            skipped[n] = str(exc)
+            continue
+        missing = [f"{t}/{b}" for t, b in cfg.backends.items() if (t, b) not in reg.backends]
+        if missing:
+            skipped[n] = f"backend(s) not registered: {', '.join(missing)}"
+            continue
+        ok[n] = cfg
+    return ok, skipped
+
+
+def evaluate(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], frames: int = 40,
+             configs: Sequence[str] | None = None, size: tuple[int, int] = (320, 240), window: int = 10,
+             render_threads: int = 2, frame_interval_s: float = FRAME_INTERVAL_S,
+             progress: TextIO | None = sys.stderr) -> dict[str, Any]:
+    """Run the benchmark; the results as a JSON-ready dict (see `format_tables`).
+
+    `frames` per seed and condition, in windows of `window` consecutive frames `frame_interval_s`
+    seconds of flight (at SPEED_MPS) apart; `configs` names PRESETS entries (default all)."""
+    t_start = time.perf_counter()
+    names = list(configs) if configs is not None else list(PRESETS)
+    bad = [s for s in seeds if s not in EVALUATION_SEEDS]
+    if bad:
+        raise EvalError(f"seed(s) {', '.join(map(str, bad))} are not evaluation seeds "
+                        f"({EVALUATION_SEEDS.start}-{EVALUATION_SEEDS.stop - 1})")
+    if frames < 1:
+        raise EvalError(f"--frames must be at least 1, got {frames}")
+    if not (math.isfinite(frame_interval_s) and frame_interval_s > 0):
+        raise EvalError(f"--frame-interval must be a positive number of seconds, got {frame_interval_s}")
+    step_m = SPEED_MPS * frame_interval_s
+    registry = Registry.discover()
+    chosen, skipped = available_configs(names, registry)
+    for n, why in skipped.items():
+        _log(progress, f"perception eval: skipping configuration '{n}': {why}")
+    if not chosen:
+        raise EvalError("no configuration to evaluate (all skipped)")
+    sim_config = SimConfig(width=size[0], height=size[1], segmentation=True, render_threads=render_threads)
+    pitch = math.radians(sim_config.gimbal_pitch_deg)
+    stats: dict[tuple[str, str], _Stats] = {}
+    choice: dict[str, dict[str, str]] = {}
+    n_frames = 0
+    for seed in seeds:
+        for weather, tod in conditions:
+            cond = f"{weather}/{tod}"
+            t0 = time.perf_counter()
+            scenario = generate_scenario(GeneratorRequest(seed=seed, weather=weather, time_of_day=tod))  # type: ignore[arg-type]
+            poses = flight_poses(scenario, step_m, pitch)
+            windows = select_frames(len(poses), frames, window)
+            sim = BuiltinSimulator(sim_config)
+            try:
+                sim.reset(scenario)
+                resources = oracle_resources(sim)
+                truths = _car_truths(sim)
+                kits = {}
+                for n, cfg in chosen.items():
+                    reg = Registry.discover(extra=cfg.modules) if cfg.modules else registry
+                    kits[n] = Toolkit(cfg, resources, reg)
+                    choice.setdefault(n, dict(sorted(kits[n].choice.items())))
+                local = {n: _Stats() for n in kits}
+                for win in windows:
+                    last_track: dict[str, dict[int, int]] = {n: {} for n in kits}
+                    for kit in kits.values():
+                        kit.reset()
+                    for pi in win:
+                        frame = sim.render(poses[pi])
+                        cars = visible_cars(frame, truths)
+                        n_frames += 1
+                        for n, kit in kits.items():
+                            _score_frame(kit, frame, cars, local[n], last_track[n])
+                for n, s in local.items():
+                    stats.setdefault((n, cond), _Stats()).merge(s)
+            finally:
+                sim.close()
+            _log(progress, f"perception eval: seed {seed} {cond}: {sum(map(len, windows))} of {len(poses)} "
+                           f"flight frames, {len(truths)} cars [{time.perf_counter() - t0:.1f} s]")
+    cond_names = [f"{w}/{t}" for w, t in conditions]
+    results: dict[str, dict[str, Any]] = {}
+    targets: dict[str, Any] = {}
+    for n in chosen:
+        results[n] = {}
+        total = _Stats()
+        for c in cond_names:
+            s = stats.get((n, c), _Stats())
+            results[n][c] = _summary(s)
+            total.merge(s)
+        if len(cond_names) > 1:
+            results[n]["all"] = _summary(total)
+        if TARGET_CONDITION in cond_names:
+            targets[n] = _targets(stats.get((n, TARGET_CONDITION), _Stats()))
+    return {
+        "format": FORMAT,
+        "settings": {
+            "seeds": list(seeds), "conditions": cond_names, "frames_per_seed_and_condition": frames,
+            "window_frames": window, "size": f"{size[0]}x{size[1]}", "step_m": step_m, "speed_mps": SPEED_MPS,
+            "frame_interval_s": frame_interval_s,
+            "lane_spacing_m": LANE_SPACING_M, "gimbal_pitch_deg": sim_config.gimbal_pitch_deg,
+            "match_radius_m": MATCH_RADIUS_M, "min_gt_pixels": MIN_GT_PIXELS, "silhouette_fill": SILHOUETTE_FILL,
+            "range_bands_m": [b[0] for b in RANGE_BANDS], "visibility_split": VISIBILITY_SPLIT,
+            "colours": list(CAR_COLORS), "types": list(CAR_TYPES), "frames_rendered": n_frames,
+        },
+        "configs": {n: {"description": PRESETS[n][1], "backends": choice.get(n, {}),
+                        "options": PRESETS[n][0].options} for n in chosen},
+        "skipped": skipped,
+        "results": results,
+        "targets": {"condition": TARGET_CONDITION, "min_visibility": VISIBILITY_SPLIT,
+                    "max_range_m": TARGET_MAX_RANGE_M, "goals": dict(TARGETS), "by_config": targets},
+        "runtime_s": round(time.perf_counter() - t_start, 2),
+    }
+
+
+def _score_frame(kit: Toolkit, frame: Frame, cars: list[VisibleCar], s: _Stats,
+                 last_track: dict[int, int]) -> None:
+    items, track_of, ms, failures = run_chain(kit, frame)
+    s.frames += 1
+    s.latency_ms.append(ms)
+    s.failures += failures
+    matched = match([it.point for it in items], cars)
+    car_to_det = {j: i for i, j in matched.items()}
+    for i, it in enumerate(items):
+        if i not in matched:
+            s.fp += 1
+        elif not cars[matched[i]].counted:
+            s.ignored += 1
+    for j, c in enumerate(cars):
+        if not c.counted:
+            continue
+        rec = _GTRecord(c.range_m, c.visibility, j in car_to_det, c.truth.spec.color, c.truth.spec.type)
+        if rec.tp:
+            i = car_to_det[j]
+            it = items[i]
+            rec.colour_pred, rec.type_pred = it.colour, it.car_type
+            for method in ("pointcloud", "bbox_center"):
+                p = _project(kit, frame, it, method)
+                err = float(np.linalg.norm(p.xyz - c.truth.centre)) if p is not None else None
+                if method == "pointcloud":
+                    rec.err_pointcloud = err
+                else:
+                    rec.err_bbox = err
+            tid = track_of.get(i)
+            if tid is not None:
+                prev = last_track.get(c.truth.seg_id)
+                if prev is not None and prev != tid:
+                    s.id_switches += 1
+                last_track[c.truth.seg_id] = tid
+        s.gt.append(rec)
+
+
+# ----------------------------------------------------------------------------------------------- reports
+
+def _f(v: Any, digits: int = 2) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+def _band(b: dict[str, Any]) -> str:
+    return f"{_f(b['recall'])} ({b['gt']})"
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[list[str]]:
+    return [header] + rows
+
+
+def _tables(res: dict[str, Any]) -> list[tuple[str, list[list[str]]]]:
+    det, attr = [], []
+    for n, by_cond in res["results"].items():
+        for c, m in by_cond.items():
+            rr, rv = m["recall_by_range_m"], m["recall_by_visibility"]
+            det.append([n, c, str(m["frames"]), str(m["gt"]), str(m["tp"]), str(m["fp"]), _f(m["precision"]),
+                        _f(m["recall"]), _f(m["f1"])] + [_band(rr[b[0]]) for b in RANGE_BANDS]
+                       + [_band(rv[b[0]]) for b in VISIBILITY_BANDS])
+            loc = m["loc_error_m"]
+            attr.append([n, c, _f(m["colour_accuracy"]), _f(m["type_accuracy"]),
+                         _f(loc["pointcloud"]["median"]), _f(loc["pointcloud"]["p90"]),
+                         _f(loc["bbox_center"]["median"]), _f(loc["bbox_center"]["p90"]),
+                         _f(m["id_switches_per_100_frames"], 1), _f(m["latency_ms"]["median"], 1)])
+    out = [
+        ("Detection (3D match within 2 m): precision, recall, F1; recall (GT count) by range band and visibility",
+         _table(["config", "condition", "frames", "GT", "TP", "FP", "P", "R", "F1"]
+                + [f"R {b[0]} m" for b in RANGE_BANDS] + [f"R vis{b[0]}" for b in VISIBILITY_BANDS], det)),
+        ("Attributes on TPs, 3D localisation error of the same TPs (m), ID switches, chain latency",
+         _table(["config", "condition", "colour acc", "type acc", "pc med", "pc p90", "bbox med", "bbox p90",
+                 "IDsw/100f", "latency ms"], attr)),
+    ]
+    t = res["targets"]
+    if t["by_config"]:
+        g = t["goals"]
+        rows = []
+        for n, m in t["by_config"].items():
+            def cell(k: str, digits: int = 2) -> str:
+                ok = m["met"][k]
+                return _f(m[k], digits) + ("" if ok is None else (" ok" if ok else " MISS"))
+            rows.append([n, str(m["gt"]), cell("recall"), cell("colour_accuracy"), cell("type_accuracy"),
+                         cell("loc_median_m"), cell("latency_ms", 1)])
+        out.append((f"targets ({t['condition']}, visibility >= {t['min_visibility']:.0%}, range <= "
+                    f"{t['max_range_m']:g} m; goals: recall >= {g['recall']}, colour/type acc >= "
+                    f"{g['colour_accuracy']}, median loc (pointcloud) < {g['loc_median_m']} m, "
+                    f"latency <= {g['latency_ms']:g} ms)",
+                    _table(["config", "GT", "recall", "colour acc", "type acc", "loc med m", "latency ms"], rows)))
+    return out
+
+
+def format_tables(res: dict[str, Any]) -> str:
+    """The results as aligned text tables."""
+    s = res["settings"]
+    lines = [f"perception eval: seeds {','.join(map(str, s['seeds']))}; {s['frames_per_seed_and_condition']} "
+             f"frames per seed and condition at {s['size']}, one every {s['step_m']:g} m of flight "
+             f"({s['frames_rendered']} rendered); conditions {', '.join(s['conditions'])}; "
+             f"runtime {res['runtime_s']:.1f} s"]
+    for n, why in res["skipped"].items():
+        lines.append(f"skipped {n}: {why}")
+    for title, rows in _tables(res):
+        widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+        lines += ["", title]
+        for k, r in enumerate(rows):
+            lines.append("  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))))
+            if k == 0:
+                lines.append("  ".join("-" * w for w in widths))
+    return "\n".join(lines) + "\n"
+
+
+def format_markdown(res: dict[str, Any]) -> str:
+    """The results as a Markdown report."""
+    s = res["settings"]
+    lines = ["# Perception benchmark", "",
+             f"Seeds {', '.join(map(str, s['seeds']))}; conditions {', '.join(s['conditions'])}; "
+             f"{s['frames_per_seed_and_condition']} frames per seed and condition at {s['size']} "
+             f"({s['frames_rendered']} frames rendered), one every {s['step_m']:g} m along the flight; "
+             f"runtime {res['runtime_s']:.1f} s.", "", "Configurations:", ""]
+    for n, c in res["configs"].items():
+        backends = ", ".join(f"{k}={v}" for k, v in c["backends"].items())
+        lines.append(f"- `{n}`: {c['description']} ({backends})")
+    for n, why in res["skipped"].items():
+        lines.append(f"- `{n}`: skipped ({why})")
+    for title, rows in _tables(res):
+        lines += ["", f"## {title}", "", "| " + " | ".join(rows[0]) + " |",
+                  "|" + "|".join("---" if i < 2 else "---:" for i in range(len(rows[0]))) + "|"]
+        lines += ["| " + " | ".join(r) + " |" for r in rows[1:]]
+    lines += ["", "Confusion matrices (rows truth, columns prediction) are in results.json."]
+    return "\n".join(lines) + "\n"
+
+
+def write_results(res: dict[str, Any], out: Path) -> list[Path]:
+    """Write results.json and results.md into `out`."""
+    paths = [out / "results.json", out / "results.md"]
+    atomic_write_text(paths[0], json.dumps(res, indent=1) + "\n")
+    atomic_write_text(paths[1], format_markdown(res))
+    return paths
+
+
+# ----------------------------------------------------------------------------------------------- command line
+
+def parse_seeds(text: str) -> list[int]:
+    """'50000..50003' (inclusive), '50000,50002' or a mix of both."""
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if ".." in part:
+                a, b = (int(v) for v in part.split(".."))
+                if b < a:
+                    raise argparse.ArgumentTypeError(f"empty seed range '{part}'")
+                out += range(a, b + 1)
+            elif part:
+                out.append(int(part))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not seeds such as 50000..50003 or 50000,50001") from None
+    if not out:
+        raise argparse.ArgumentTypeError("no seeds given")
+    return list(dict.fromkeys(out))
+
+
+def _choices(allowed: Sequence[str]) -> Callable[[str], list[str]]:
+    def parse(text: str) -> list[str]:
+        items = [v.strip() for v in text.split(",") if v.strip()]
+        bad = [v for v in items if v not in allowed]
+        if bad or not items:
+            raise argparse.ArgumentTypeError(f"'{text}': choose from {', '.join(allowed)} (comma-separated)")
+        return list(dict.fromkeys(items))
+    return parse
+
+
+def _parse_conditions(text: str) -> list[tuple[str, str]]:
+    out = []
+    for part in (p.strip() for p in text.split(",") if p.strip()):
+        w, _, t = part.partition("/")
+        if w not in WEATHERS or t not in TIMES_OF_DAY:
+            raise argparse.ArgumentTypeError(f"'{part}' is not WEATHER/TIME such as fog/day "
+                                             f"(weather: {', '.join(WEATHERS)}; time: {', '.join(TIMES_OF_DAY)})")
+        out.append((w, t))
+    if not out:
+        raise argparse.ArgumentTypeError("no conditions given")
+    return list(dict.fromkeys(out))
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not WIDTHxHEIGHT such as 320x240") from None
+    if not (8 <= w <= 4096 and 8 <= h <= 4096):
+        raise argparse.ArgumentTypeError(f"size {text} is outside 8x8..4096x4096")
+    return w, h
+
+
+def _positive(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
+    return v
+
+
+def conditions_from(args: argparse.Namespace) -> list[tuple[str, str]]:
+    """--conditions, else the product of --weather and --time-of-day, else DEFAULT_CONDITIONS."""
+    if args.conditions:
+        return list(args.conditions)
+    if args.weather is None and args.time_of_day is None:
+        return list(DEFAULT_CONDITIONS)
+    return [(w, t) for w in (args.weather or ["clear"]) for t in (args.time_of_day or ["day"])]
+
+
+def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the `eval` subcommand (for `neusis perception eval`); its func returns the exit code."""
+    p = subparsers.add_parser(
+        "eval", help="frame-level benchmark of perception tool configurations",
+        description="Render frames from evaluation seeds along a flight (mission altitude, default gimbal, start -> "
+                    "each AOI centre -> lawnmower sweep, a frame every 20 m), run find/segment/classify/project/"
+                    "track of each configuration on the same frames and score them against the segmentation: "
+                    "precision/recall/F1 (3D match within 2 m) by condition, range and visibility; colour and "
+                    "type accuracy with confusion matrices; localisation error (point cloud vs bbox centre); "
+                    "ID switches per 100 frames; median chain latency. Prints tables; --out writes "
+                    "results.json and results.md.")
+    p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("50000..50003"),
+                   help="evaluation seeds: A..B (inclusive) and/or a comma list (default 50000..50003)")
+    p.add_argument("--weather", type=_choices(WEATHERS), default=None,
+                   help=f"comma list of {', '.join(WEATHERS)} (crossed with --time-of-day)")
+    p.add_argument("--time-of-day", type=_choices(TIMES_OF_DAY), default=None,
+                   help=f"comma list of {', '.join(TIMES_OF_DAY)} (crossed with --weather)")
+    p.add_argument("--conditions", type=_parse_conditions, default=None,
+                   help="explicit WEATHER/TIME list, e.g. clear/day,fog/day,clear/night (overrides --weather "
+                        "and --time-of-day; default without any of the three: "
+                        + ",".join(f"{w}/{t}" for w, t in DEFAULT_CONDITIONS) + ")")
+    p.add_argument("--frames", type=_positive, default=40, help="frames per seed and condition (default 40)")
+    p.add_argument("--window", type=_positive, default=10,
+                   help="consecutive frames per window; the tracker restarts at each window (default 10)")
+    p.add_argument("--configs", type=lambda t: [v.strip() for v in t.split(",") if v.strip()], default=None,
+                   help=f"comma list of configurations (default all: {', '.join(PRESETS)})")
+    p.add_argument("--size", type=_parse_size, default=(320, 240), help="frame size WIDTHxHEIGHT (default 320x240)")
+    p.add_argument("--frame-interval", type=float, default=FRAME_INTERVAL_S, metavar="SECONDS",
+                   help=f"seconds of flight at {SPEED_MPS:g} m/s between frames (default {FRAME_INTERVAL_S:g}: "
+                        f"every {STEP_M:g} m)")
+    p.add_argument("--render-threads", type=_positive, default=2, help="renderer threads (default 2)")
+    p.add_argument("--out", default=None, help="directory for results.json and results.md")
+    p.set_defaults(func=cmd_eval)
+    return p
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    """Run the benchmark from parsed arguments; 0 on success, 2 on bad input."""
+    try:
+        res = evaluate(args.seeds, conditions_from(args), frames=args.frames, configs=args.configs,
+                       size=args.size, window=args.window, render_threads=args.render_threads,
+                       frame_interval_s=args.frame_interval, progress=sys.stderr)
+    except EvalError as exc:
+        print(f"neusis: error: {exc}", file=sys.stderr)
+        return 2
+    sys.stdout.write(format_tables(res))
+    if args.out:
+        paths = write_results(res, Path(args.out))
+        print(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Stand-alone entry point: `python -m neusis.perception_eval [options]`."""
+    parser = argparse.ArgumentParser(prog="neusis perception")
+    add_eval_parser(parser.add_subparsers(dest="action", required=True))
+    args = parser.parse_args(["eval", *(sys.argv[1:] if argv is None else argv)])
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
