@@ -182,6 +182,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_validate(scen_sub)
     _add_show(scen_sub)
     _add_render(sub)
+    perception = sub.add_parser("perception", help="perception benchmark (tool backends on rendered frames)",
+                                description="Evaluate the tool backends on frames rendered from evaluation seeds.")
+    perception_sub = perception.add_subparsers(dest="action", required=True, metavar="ACTION")
+    from .perception_eval import add_eval_parser
+
+    add_eval_parser(perception_sub)
     return parser
 
 
