@@ -188,6 +188,12 @@ def build_parser() -> argparse.ArgumentParser:
     from .perception_eval import add_eval_parser
 
     add_eval_parser(perception_sub)
+    train = sub.add_parser("train", help="train the simulator-trained backends",
+                           description="Train models from simulator frames of training seeds (< 50000).")
+    train_sub = train.add_subparsers(dest="action", required=True, metavar="WHAT")
+    from .perception_train import add_train_parser
+
+    add_train_parser(train_sub)
     return parser
 
 

@@ -34,6 +34,8 @@ class ToolResources:
     weights_dir: Path = WEIGHTS_DIR
     checkpoint_dir: Path | None = None
     device: str = "cpu"
+    shared: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    """A store the backends of one Toolkit share (e.g. one loaded network for find, segment, classify)."""
 
 
 class ToolConfig(BaseModel):

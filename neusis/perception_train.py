@@ -1,0 +1,273 @@
+"""`neusis train perception`: render training frames, train CarNet, fit the linear probes, save weights.
+
+Data recipe: scenarios from training seeds (below 50000, disjoint from every evaluation seed), the
+six weather/light conditions in turn, frames every 20 m along the evaluation's flight pattern
+(start -> AOIs -> lawnmower over each) at the mission altitude and the default gimbal pitch, plus
+a random jitter of altitude (20-40 m), yaw and pitch so that the network sees other views too.
+Labels come from the simulator's instance segmentation. Everything is seeded: the same command
+gives the same data; training is deterministic on one thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from mission import GeneratorRequest, TRAINING_SEEDS, generate_scenario
+from mission.frame import CameraPose
+from mission.io import atomic_write, atomic_write_text
+from sim import BuiltinSimulator, SimConfig
+from tools.neural.model import CarNet
+from tools.neural.runtime import PROBE_LABELS, WEIGHTS_FORMAT, CarNetRuntime, network_input
+from tools.toolkit import WEIGHTS_DIR
+
+from .perception_eval import flight_poses
+
+CONDITIONS = (("clear", "day"), ("fog", "day"), ("rain", "day"), ("snow", "day"), ("clear", "dusk"),
+              ("clear", "night"))
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """What `neusis train perception` does; the defaults made the shipped weights."""
+
+    seeds: tuple[int, ...] = tuple(range(0, 48))
+    frames_per_seed: int = 30
+    width: int = 320
+    height: int = 240
+    steps: int = 1200
+    batch: int = 16
+    crop: int = 128
+    lr: float = 2e-3
+    widths: tuple[int, int, int, int] = (16, 24, 32, 48)
+    probe_steps: int = 400
+    seed: int = 7
+
+    def __post_init__(self) -> None:
+        bad = [s for s in self.seeds if s not in TRAINING_SEEDS]
+        if bad:
+            raise ValueError(f"training seeds must be below {TRAINING_SEEDS.stop} (evaluation seeds are "
+                             f"{TRAINING_SEEDS.stop}-59999); got {bad[:5]}")
+
+
+@dataclass
+class Dataset:
+    """Rendered training frames: network inputs, car masks and per-instance labels."""
+
+    inputs: np.ndarray       # N x 4 x H x W float16
+    masks: np.ndarray        # N x H x W bool
+    instances: np.ndarray    # N x H x W int16: index into `labels` or -1
+    labels: list[tuple[str, str]]  # (type, colour) per instance
+
+
+def render_dataset(s: TrainSettings, log: TextIO | None = None) -> Dataset:
+    """Render the training frames of the settings' seeds (see the module docstring for the recipe)."""
+    rng = np.random.default_rng([s.seed, 0xDA7A])
+    inputs, masks, insts, labels = [], [], [], []
+    for k, seed in enumerate(s.seeds):
+        weather, tod = CONDITIONS[k % len(CONDITIONS)]
+        scenario = generate_scenario(GeneratorRequest(seed=seed, weather=weather, time_of_day=tod))
+        sim = BuiltinSimulator(SimConfig(width=s.width, height=s.height, segmentation=True))
+        sim.reset(scenario)
+        cars = {c.id: c for c in sim.world.cars}
+        car_of = {o.id: cars[o.name] for o in sim.mesh.objects if o.kind == "car"}
+        poses = flight_poses(scenario)
+        pick = rng.choice(len(poses), size=min(s.frames_per_seed, len(poses)), replace=False)
+        for i in sorted(int(p) for p in pick):
+            base = poses[i]
+            fwd = base.rotation[:, 2]
+            yaw = math.atan2(fwd[1], fwd[0]) + rng.normal(0.0, 0.6)
+            pitch = -math.radians(rng.uniform(35.0, 75.0))
+            x, y, _ = base.position
+            frame = sim.render(CameraPose.from_angles(float(x), float(y), float(rng.uniform(20.0, 40.0)), yaw, pitch))
+            seg = frame.seg
+            assert seg is not None
+            inst = np.full(seg.shape, -1, dtype=np.int16)
+            for oid in np.unique(seg):
+                car = car_of.get(int(oid))
+                if car is not None:
+                    inst[seg == oid] = len(labels)
+                    labels.append((car.type, car.color))
+            inputs.append(network_input(frame).astype(np.float16))
+            masks.append(inst >= 0)
+            insts.append(inst)
+        sim.close()
+        if log:
+            print(f"data: seed {seed} ({weather}/{tod}) -> {len(inputs)} frames, {len(labels)} car views", file=log,
+                  flush=True)
+    return Dataset(np.stack(inputs), np.stack(masks), np.stack(insts), labels)
+
+
+def _crops(data: Dataset, rng: np.random.Generator, batch: int, crop: int) -> tuple[torch.Tensor, torch.Tensor]:
+    n, _, h, w = data.inputs.shape
+    xs, ys = [], []
+    for _ in range(batch):
+        i = int(rng.integers(n))
+        m = data.masks[i]
+        if m.any() and rng.random() < 0.7:  # mostly around a car: they are 1-3 % of the pixels
+            vv, uu = np.nonzero(m)
+            j = int(rng.integers(len(vv)))
+            cy, cx = int(vv[j]) + int(rng.integers(-crop // 3, crop // 3)), int(uu[j]) + int(rng.integers(-crop // 3, crop // 3))
+        else:
+            cy, cx = int(rng.integers(h)), int(rng.integers(w))
+        y0, x0 = min(max(cy - crop // 2, 0), h - crop), min(max(cx - crop // 2, 0), w - crop)
+        x = data.inputs[i, :, y0:y0 + crop, x0:x0 + crop].astype(np.float32)
+        y = m[y0:y0 + crop, x0:x0 + crop].astype(np.float32)
+        if rng.random() < 0.5:
+            x, y = x[:, :, ::-1], y[:, ::-1]
+        xs.append(np.ascontiguousarray(x))
+        ys.append(np.ascontiguousarray(y))
+    return torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(ys))[:, None]
+
+
+def train_network(data: Dataset, s: TrainSettings, log: TextIO | None = None) -> tuple[CarNet, list[dict[str, float]]]:
+    """Train CarNet's car mask on random crops (BCE + soft Dice); returns the model and the loss history."""
+    torch.manual_seed(s.seed)
+    rng = np.random.default_rng([s.seed, 0x7EA1])
+    model = CarNet(s.widths)
+    opt = torch.optim.AdamW(model.parameters(), lr=s.lr, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=s.lr, total_steps=max(s.steps, 1), pct_start=0.1)
+    history: list[dict[str, float]] = []
+    model.train()
+    t0 = time.perf_counter()
+    for step in range(s.steps):
+        x, y = _crops(data, rng, s.batch, s.crop)
+        logits, _ = model(x)
+        bce = F.binary_cross_entropy_with_logits(logits, y, pos_weight=torch.tensor(4.0))
+        p = torch.sigmoid(logits)
+        dice = 1 - (2 * (p * y).sum() + 1) / (p.sum() + y.sum() + 1)
+        loss = bce + dice
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+        if step % 50 == 0 or step == s.steps - 1:
+            rec = {"step": step, "loss": loss.item(), "bce": bce.item(), "dice": dice.item(),
+                   "lr": float(sched.get_last_lr()[0]), "elapsed_s": time.perf_counter() - t0}
+            history.append(rec)
+            if log:
+                print(f"train: step {step:5d} loss {rec['loss']:.4f} (bce {rec['bce']:.4f}, dice {rec['dice']:.4f}) "
+                      f"lr {rec['lr']:.2e} [{rec['elapsed_s']:.0f} s]", file=log, flush=True)
+    model.eval()
+    return model, history
+
+
+@torch.no_grad()
+def instance_features(model: CarNet, data: Dataset, min_pixels: int = 20) -> tuple[np.ndarray, list[int]]:
+    """Mask-pooled features of every labelled car view with enough pixels (the probes' inputs)."""
+    feats, which = [], []
+    for i in range(len(data.inputs)):
+        x = torch.from_numpy(data.inputs[i].astype(np.float32))[None]
+        _, f = model(x)
+        f = f[0].numpy()
+        fh, fw = f.shape[1:]
+        inst = data.instances[i][::2, ::2][:fh, :fw]
+        full = data.instances[i]
+        for lab in np.unique(full[full >= 0]):
+            if int((full == lab).sum()) < min_pixels:
+                continue
+            sel = inst == lab
+            if not sel.any():
+                continue
+            feats.append(f[:, sel].mean(axis=1))
+            which.append(int(lab))
+    return np.stack(feats).astype(np.float32), which
+
+
+def fit_probe(x: np.ndarray, y: np.ndarray, n_classes: int, steps: int, seed: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """Multinomial logistic regression (L2) on standardised features: weight, bias, training accuracy."""
+    torch.manual_seed(seed)
+    xt, yt = torch.from_numpy(x), torch.from_numpy(y.astype(np.int64))
+    lin = torch.nn.Linear(x.shape[1], n_classes)
+    opt = torch.optim.LBFGS(lin.parameters(), lr=0.5, max_iter=steps, line_search_fn="strong_wolfe")
+
+    def closure() -> torch.Tensor:
+        opt.zero_grad()
+        loss = F.cross_entropy(lin(xt), yt) + 1e-3 * (lin.weight ** 2).sum()
+        loss.backward()
+        return loss
+
+    opt.step(closure)
+    with torch.no_grad():
+        acc = float((lin(xt).argmax(1) == yt).float().mean())
+    return lin.weight.detach().numpy(), lin.bias.detach().numpy(), acc
+
+
+def train(s: TrainSettings, out: Path, log: TextIO | None = None) -> dict[str, Any]:
+    """The whole recipe: data, network, probes; writes the weights and `<out>.log.json`. Returns the log."""
+    torch.set_num_threads(max(1, torch.get_num_threads()))
+    t0 = time.perf_counter()
+    data = render_dataset(s, log)
+    t_data = time.perf_counter() - t0
+    model, history = train_network(data, s, log)
+    t_net = time.perf_counter() - t0 - t_data
+    feats, which = instance_features(model, data)
+    mean, std = feats.mean(axis=0), feats.std(axis=0) + 1e-6
+    z = (feats - mean) / std
+    probes, probe_acc = {}, {}
+    for name, labels in PROBE_LABELS.items():
+        col = 0 if name == "type" else 1
+        y = np.array([labels.index(data.labels[i][col]) for i in which])
+        w, b, acc = fit_probe(z, y, len(labels), s.probe_steps, s.seed)
+        probes[name] = {"labels": list(labels), "weight": torch.from_numpy(w), "bias": torch.from_numpy(b)}
+        probe_acc[name] = acc
+        if log:
+            print(f"probe: {name} on {len(y)} car views, training accuracy {acc:.3f}", file=log, flush=True)
+    meta = {"settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(s).items()},
+            "frames": int(len(data.inputs)), "car_views": int(len(which)), "data_s": round(t_data, 1),
+            "network_s": round(t_net, 1), "total_s": round(time.perf_counter() - t0, 1),
+            "probe_train_accuracy": probe_acc, "final_loss": history[-1] if history else None}
+    state = {"format": WEIGHTS_FORMAT, "widths": list(s.widths),
+             "model": {k: v.half() if v.is_floating_point() else v for k, v in model.state_dict().items()},
+             "feature_mean": torch.from_numpy(mean), "feature_std": torch.from_numpy(std), "probes": probes,
+             "meta": meta}
+    atomic_write(out, lambda fh: torch.save(state, fh))
+    CarNetRuntime(torch.load(out, map_location="cpu", weights_only=True))  # the file must load back
+    record = {"meta": meta, "history": history}
+    atomic_write_text(out.with_suffix(".log.json"), json.dumps(record, indent=2) + "\n")
+    return record
+
+
+def _seed_range(text: str) -> tuple[int, ...]:
+    if ".." in text:
+        a, b = text.split("..", 1)
+        return tuple(range(int(a), int(b) + 1))
+    return tuple(int(v) for v in text.split(","))
+
+
+def add_train_parser(sub: argparse._SubParsersAction) -> None:
+    """Add `perception` to `neusis train`."""
+    p = sub.add_parser("perception", help="train CarNet and its colour/type probes in the simulator",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    d = TrainSettings()
+    p.add_argument("--seeds", default=f"{d.seeds[0]}..{d.seeds[-1]}", help="training seeds, A..B or a,b,c (< 50000)")
+    p.add_argument("--frames-per-seed", type=int, default=d.frames_per_seed)
+    p.add_argument("--steps", type=int, default=d.steps)
+    p.add_argument("--batch", type=int, default=d.batch)
+    p.add_argument("--out", default=str(WEIGHTS_DIR / "carnet.pt"), help="weights file to write")
+    p.set_defaults(func=cmd_train)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    try:
+        s = TrainSettings(seeds=_seed_range(args.seeds), frames_per_seed=args.frames_per_seed, steps=args.steps,
+                          batch=args.batch)
+    except ValueError as exc:
+        print(f"neusis: error: {exc}", file=sys.stderr)
+        return 2
+    record = train(s, Path(args.out), log=sys.stderr)
+    m = record["meta"]
+    print(f"{args.out}: {m['frames']} frames, {m['car_views']} car views; data {m['data_s']} s, network "
+          f"{m['network_s']} s, total {m['total_s']} s; probe accuracy (train) colour "
+          f"{m['probe_train_accuracy']['color']:.3f}, type {m['probe_train_accuracy']['type']:.3f}")
+    return 0

@@ -1,0 +1,81 @@
+"""CarNet: a tiny training run end to end, loading, the neural backends, and clear errors."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from mission import GeneratorRequest, generate_scenario
+from mission.frame import CameraPose
+from neusis.perception_train import TrainSettings, train
+from sim import BuiltinSimulator, SimConfig
+from tools import ToolConfig, Toolkit, ToolResources
+from tools.neural import CarNet, WeightsError, load_runtime, network_input
+
+NEURAL = {t: "neural" for t in ("find", "segment", "classify_object_attributes", "classify_object_types")}
+
+
+@pytest.fixture(scope="module")
+def tiny_weights(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("carnet") / "carnet.pt"
+    settings = TrainSettings(seeds=(11, 12), frames_per_seed=2, steps=3, batch=2, crop=64, probe_steps=5)
+    record = train(settings, out)
+    assert record["meta"]["frames"] == 4 and len(record["history"]) >= 1
+    return out
+
+
+@pytest.fixture(scope="module")
+def frame():
+    sim = BuiltinSimulator(SimConfig(width=160, height=120))
+    sim.reset(generate_scenario(GeneratorRequest(seed=50000)))
+    f = sim.render(CameraPose.from_angles(-50.0, 150.0, 30.0, 0.0, -0.9))
+    sim.close()
+    return f
+
+
+def test_training_writes_loadable_weights_and_a_log(tiny_weights: Path) -> None:
+    log = json.loads(tiny_weights.with_suffix(".log.json").read_text())
+    assert log["meta"]["settings"]["seeds"] == [11, 12]
+    assert set(log["meta"]["probe_train_accuracy"]) == {"color", "type"}
+    rt = load_runtime(tiny_weights)
+    assert rt.probes["color"].labels[0] == "red" and rt.probes["type"].labels == ("sedan", "suv")
+
+
+def test_neural_backends_run_on_a_frame(tiny_weights: Path, frame) -> None:
+    kit = Toolkit(ToolConfig(backends=NEURAL), ToolResources(weights_dir=tiny_weights.parent))
+    dets = kit.find(frame, "car")
+    assert all(0.0 <= d.score <= 1.0 for d in dets)
+    assert kit.find(frame, "house") == []
+    if dets:
+        colours = kit.classify_object_attributes(frame, dets[0], ["red", "white", "blue"])
+        assert sum(colours.values()) == pytest.approx(1.0)
+        assert kit.segment(frame, dets[0]).pixels.shape == frame.depth.shape
+    # one network serves all four tools
+    runtimes = {id(v) for v in kit.resources.shared.values()}
+    assert len(runtimes) == 1
+
+
+def test_missing_or_foreign_weights_fail_clearly(tmp_path: Path) -> None:
+    with pytest.raises(WeightsError, match=str(tmp_path / "carnet.pt")):
+        Toolkit(ToolConfig(backends={"find": "neural"}), ToolResources(weights_dir=tmp_path))
+    torch.save({"format": "something-else"}, tmp_path / "carnet.pt")
+    with pytest.raises(WeightsError, match="not a CarNet weights file"):
+        Toolkit(ToolConfig(backends={"find": "neural"}), ToolResources(weights_dir=tmp_path))
+
+
+def test_training_refuses_evaluation_seeds() -> None:
+    with pytest.raises(ValueError, match="training seeds"):
+        TrainSettings(seeds=(50000,))
+
+
+def test_network_input_and_shapes(frame) -> None:
+    x = network_input(frame)
+    assert x.shape == (4, 120, 160) and x.dtype == np.float32
+    assert 0.0 <= x.min() and x.max() <= 1.0
+    logits, feats = CarNet()(torch.from_numpy(x)[None])
+    assert logits.shape == (1, 1, 120, 160) and feats.shape[1] == CarNet().feature_dim

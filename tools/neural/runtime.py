@@ -1,0 +1,143 @@
+"""Running CarNet on a frame: input tensor, car instances (mask, box, score) and probe classifiers."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from mission.frame import Frame
+from mission.vocabulary import CAR_COLORS, CAR_TYPES
+
+from ..geometry import height_map
+from ..types import Box, box_iou
+from .model import CarNet
+
+WEIGHTS_FORMAT = "neusis-carnet/1"
+
+
+class WeightsError(RuntimeError):
+    """The CarNet weights file is missing or not one this code can read."""
+
+
+def network_input(frame: Frame) -> np.ndarray:
+    """4 x H x W float32: RGB in [0, 1] and height above the ground / 3 m, clipped to [0, 1] (0 for sky)."""
+    rgb = frame.rgb.astype(np.float32).transpose(2, 0, 1) / 255.0
+    z = np.nan_to_num(height_map(frame), nan=0.0)
+    return np.concatenate([rgb, np.clip(z / 3.0, 0.0, 1.0).astype(np.float32)[None]], axis=0)
+
+
+def _pad8(x: torch.Tensor) -> tuple[torch.Tensor, int, int]:
+    h, w = x.shape[-2:]
+    ph, pw = (-h) % 8, (-w) % 8
+    return (F.pad(x, (0, pw, 0, ph)) if ph or pw else x), h, w
+
+
+@dataclass(frozen=True, eq=False)
+class Instance:
+    """One car found by CarNet: its mask, box, score and pooled features."""
+
+    mask: np.ndarray
+    box: Box
+    score: float
+    features: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _Probe:
+    labels: tuple[str, ...]
+    weight: np.ndarray
+    bias: np.ndarray
+
+    def probabilities(self, feats: np.ndarray) -> dict[str, float]:
+        logits = feats @ self.weight.T + self.bias
+        e = np.exp(logits - logits.max())
+        p = e / e.sum()
+        return {lab: float(v) for lab, v in zip(self.labels, p)}
+
+
+class CarNetRuntime:
+    """A loaded CarNet with its linear probes; `analyse(frame)` gives the car instances of a frame."""
+
+    def __init__(self, state: dict[str, Any], device: str = "cpu", threshold: float = 0.5,
+                 min_pixels: int = 12, depth_edge_rel: float = 0.04) -> None:
+        if state.get("format") != WEIGHTS_FORMAT:
+            raise WeightsError(f"not a CarNet weights file (format {state.get('format')!r}, "
+                               f"expected {WEIGHTS_FORMAT!r})")
+        self.model = CarNet(tuple(state["widths"]))  # type: ignore[arg-type]
+        self.model.load_state_dict({k: v.float() for k, v in state["model"].items()})
+        self.model.eval().to(device)
+        self.device = device
+        self.meta: dict[str, Any] = dict(state.get("meta", {}))
+        self.feature_mean = np.asarray(state["feature_mean"], dtype=np.float32)
+        self.feature_std = np.asarray(state["feature_std"], dtype=np.float32)
+        self.probes = {name: _Probe(tuple(p["labels"]), np.asarray(p["weight"], np.float32),
+                                    np.asarray(p["bias"], np.float32)) for name, p in state["probes"].items()}
+        self.threshold, self.min_pixels, self.depth_edge_rel = threshold, min_pixels, depth_edge_rel
+        self._last: tuple[Frame, list[Instance]] | None = None
+
+    @torch.no_grad()
+    def _forward(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        x = torch.from_numpy(network_input(frame))[None].to(self.device)
+        x, h, w = _pad8(x)
+        logits, feats = self.model(x)
+        prob = torch.sigmoid(logits)[0, 0, :h, :w].cpu().numpy()
+        return prob, feats[0, :, : (h + 1) // 2, : (w + 1) // 2].cpu().numpy()
+
+    def analyse(self, frame: Frame) -> list[Instance]:
+        """Car instances of the frame, best first (computed once per frame and remembered)."""
+        if self._last is not None and self._last[0] is frame:
+            return self._last[1]
+        prob, feats = self._forward(frame)
+        d = frame.depth.astype(np.float64)
+        dd = np.where(np.isfinite(d), d, 1e6)
+        cut = np.zeros(d.shape, dtype=bool)
+        cut[:, 1:] |= np.abs(np.diff(dd, axis=1)) > self.depth_edge_rel * np.minimum(dd[:, 1:], dd[:, :-1])
+        cut[1:, :] |= np.abs(np.diff(dd, axis=0)) > self.depth_edge_rel * np.minimum(dd[1:, :], dd[:-1, :])
+        fg = (prob > self.threshold) & ~cut
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(fg.astype(np.uint8), connectivity=4)
+        out: list[Instance] = []
+        fh, fw = feats.shape[1:]
+        for lab in range(1, n):
+            if stats[lab, cv2.CC_STAT_AREA] < self.min_pixels:
+                continue
+            mask = labels == lab
+            x, y, bw, bh = (int(v) for v in stats[lab, :4])
+            small = mask[::2, ::2][:fh, :fw]
+            pooled = feats[:, small].mean(axis=1) if small.any() else feats.reshape(feats.shape[0], -1).mean(axis=1)
+            out.append(Instance(mask, (float(x), float(y), float(x + bw), float(y + bh)),
+                                float(prob[mask].mean()), pooled.astype(np.float32)))
+        out.sort(key=lambda i: -i.score)
+        self._last = (frame, out)
+        return out
+
+    def classify(self, instance: Instance, probe: str) -> dict[str, float]:
+        """Probabilities of the probe's labels ("color" or "type") for an instance."""
+        f = (instance.features - self.feature_mean) / self.feature_std
+        return self.probes[probe].probabilities(f)
+
+    def instance_for(self, frame: Frame, box: Box) -> Instance | None:
+        """The instance whose box overlaps `box` most (None if none does)."""
+        best, score = None, 0.0
+        for inst in self.analyse(frame):
+            s = box_iou(inst.box, box)
+            if s > score:
+                best, score = inst, s
+        return best
+
+
+def load_runtime(path: Path, device: str = "cpu") -> CarNetRuntime:
+    """Load CarNet weights saved by `neusis train perception`."""
+    if not path.is_file():
+        raise WeightsError(f"CarNet weights not found at {path}: train them with `neusis train perception` "
+                           "(or choose other backends, e.g. find=classical)")
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    return CarNetRuntime(state, device=device)
+
+
+PROBE_LABELS = {"color": tuple(CAR_COLORS), "type": tuple(CAR_TYPES)}
