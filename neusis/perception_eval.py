@@ -44,6 +44,7 @@ from mission.layout import CarSpec
 from mission.schema import Scenario
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
 from sim import BuiltinSimulator, SimConfig
+from tools.neural.runtime import WeightsError
 from tools.registry import Registry, RegistryError
 from tools.toolkit import ObjectInfo, ToolConfig, Toolkit, ToolResources
 from tools.types import Detection, Mask, Point3D
@@ -81,7 +82,19 @@ TARGET_MAX_RANGE_M = 60.0
 _ORACLE = {"report_radius_m": 1000.0, "min_pixels": MIN_GT_PIXELS}
 
 #: Named tool configurations: name -> (ToolConfig, description). Add new ones here.
+_NEURAL = {"find": "neural", "segment": "neural", "classify_object_attributes": "neural",
+           "classify_object_types": "neural"}
+
 PRESETS: dict[str, tuple[ToolConfig, str]] = {
+    "neural": (
+        ToolConfig(backends={**_NEURAL, "track": "ocsort", "project_to_3d": "pointcloud"}),
+        "default: CarNet (simulator-trained masks, linear-probe colour and type), OC-SORT, point-cloud projection"),
+    "neural+bbox": (
+        ToolConfig(backends={**_NEURAL, "track": "ocsort", "project_to_3d": "bbox_center"}),
+        "CarNet with bbox-centre projection (the projection ablation)"),
+    "neural-notrack": (
+        ToolConfig(backends={**_NEURAL, "track": "none", "project_to_3d": "pointcloud"}),
+        "CarNet with tracking off"),
     "classical+zeroshot": (
         ToolConfig(backends={"find": "classical", "segment": "classical", "classify_object_attributes": "zeroshot",
                              "classify_object_types": "zeroshot", "track": "ocsort", "project_to_3d": "pointcloud"}),
@@ -467,6 +480,12 @@ def available_configs(names: Sequence[str], registry: Registry | None = None) ->
         if missing:
             skipped[n] = f"backend(s) not registered: {', '.join(missing)}"
             continue
+        if any(b == "neural" for b in cfg.backends.values()):
+            try:  # the backends exist, but their weights may not
+                Toolkit(ToolConfig(backends={"find": "neural"}), registry=reg)
+            except WeightsError as exc:
+                skipped[n] = str(exc)
+                continue
         ok[n] = cfg
     return ok, skipped
 

@@ -22,3 +22,13 @@ def pixel_points(frame: Frame, region: tuple[int, int, int, int] | None = None) 
 def height_map(frame: Frame, region: tuple[int, int, int, int] | None = None) -> np.ndarray:
     """Height above ground (m) of every pixel, assuming flat ground at z = 0; NaN for sky."""
     return pixel_points(frame, region)[..., 2]
+
+
+def depth_edges(depth: np.ndarray, relative: float) -> np.ndarray:
+    """Pixels (H x W bool) whose depth jumps by more than `relative` of the nearer one to a neighbour:
+    the borders between objects at different distances (sky counts as very far)."""
+    d = np.where(np.isfinite(depth), depth.astype(np.float64), 1e6)
+    edge = np.zeros(d.shape, dtype=bool)
+    edge[:, 1:] |= np.abs(np.diff(d, axis=1)) > relative * np.minimum(d[:, 1:], d[:, :-1])
+    edge[1:, :] |= np.abs(np.diff(d, axis=0)) > relative * np.minimum(d[1:, :], d[:-1, :])
+    return edge

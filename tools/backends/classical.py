@@ -13,7 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from mission.frame import Frame
 
-from ..geometry import pixel_points
+from ..geometry import depth_edges, pixel_points
 from ..registry import backend
 from ..toolkit import ToolResources
 from ..types import Detection, Mask
@@ -38,12 +38,8 @@ def _components(frame: Frame, o: ClassicalOptions) -> tuple[np.ndarray, list[tup
     """Label image of car-like regions and (label, score) of each."""
     pts = pixel_points(frame)
     z = pts[..., 2]
-    d = frame.depth.astype(np.float64)
-    finite = np.isfinite(d)
-    dd = np.where(finite, d, 1e6)
-    jump = np.zeros_like(finite)
-    jump[:, 1:] |= np.abs(np.diff(dd, axis=1)) > o.depth_edge_rel * np.minimum(dd[:, 1:], dd[:, :-1])
-    jump[1:, :] |= np.abs(np.diff(dd, axis=0)) > o.depth_edge_rel * np.minimum(dd[1:, :], dd[:-1, :])
+    finite = np.isfinite(frame.depth)
+    jump = depth_edges(frame.depth, o.depth_edge_rel)
     elevated = finite & (np.nan_to_num(z, nan=-1.0) > o.min_height_m) & ~jump
     n, labels, stats, _ = cv2.connectedComponentsWithStats(elevated.astype(np.uint8), connectivity=4)
     found: list[tuple[int, float]] = []

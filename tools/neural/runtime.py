@@ -14,7 +14,7 @@ from torch.nn import functional as F
 from mission.frame import Frame
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
 
-from ..geometry import height_map
+from ..geometry import depth_edges, height_map
 from ..types import Box, box_iou
 from .model import CarNet
 
@@ -94,11 +94,7 @@ class CarNetRuntime:
         if self._last is not None and self._last[0] is frame:
             return self._last[1]
         prob, feats = self._forward(frame)
-        d = frame.depth.astype(np.float64)
-        dd = np.where(np.isfinite(d), d, 1e6)
-        cut = np.zeros(d.shape, dtype=bool)
-        cut[:, 1:] |= np.abs(np.diff(dd, axis=1)) > self.depth_edge_rel * np.minimum(dd[:, 1:], dd[:, :-1])
-        cut[1:, :] |= np.abs(np.diff(dd, axis=0)) > self.depth_edge_rel * np.minimum(dd[1:, :], dd[:-1, :])
+        cut = depth_edges(frame.depth, self.depth_edge_rel)
         fg = (prob > self.threshold) & ~cut
         n, labels, stats, _ = cv2.connectedComponentsWithStats(fg.astype(np.uint8), connectivity=4)
         out: list[Instance] = []
