@@ -108,26 +108,33 @@ def render_dataset(s: TrainSettings, log: TextIO | None = None) -> Dataset:
     return Dataset(np.stack(inputs), np.stack(masks), np.stack(insts), labels)
 
 
-def _crops(data: Dataset, rng: np.random.Generator, batch: int, crop: int) -> tuple[torch.Tensor, torch.Tensor]:
+def _crops(data: Dataset, rng: np.random.Generator, batch: int, crop: int,
+           lookup: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Random crops: inputs, car masks and per-pixel (colour, type) class ids (-1 off cars)."""
     n, _, h, w = data.inputs.shape
-    xs, ys = [], []
+    xs, ys, cs = [], [], []
     for _ in range(batch):
         i = int(rng.integers(n))
         m = data.masks[i]
         if m.any() and rng.random() < 0.7:  # mostly around a car: they are 1-3 % of the pixels
             vv, uu = np.nonzero(m)
             j = int(rng.integers(len(vv)))
-            cy, cx = int(vv[j]) + int(rng.integers(-crop // 3, crop // 3)), int(uu[j]) + int(rng.integers(-crop // 3, crop // 3))
+            cy = int(vv[j]) + int(rng.integers(-crop // 3, crop // 3))
+            cx = int(uu[j]) + int(rng.integers(-crop // 3, crop // 3))
         else:
             cy, cx = int(rng.integers(h)), int(rng.integers(w))
         y0, x0 = min(max(cy - crop // 2, 0), h - crop), min(max(cx - crop // 2, 0), w - crop)
         x = data.inputs[i, :, y0:y0 + crop, x0:x0 + crop].astype(np.float32)
         y = m[y0:y0 + crop, x0:x0 + crop].astype(np.float32)
+        inst = data.instances[i, y0:y0 + crop, x0:x0 + crop]
+        c = np.where(inst[..., None] >= 0, lookup[np.maximum(inst, 0)], -1)
         if rng.random() < 0.5:
-            x, y = x[:, :, ::-1], y[:, ::-1]
+            x, y, c = x[:, :, ::-1], y[:, ::-1], c[:, ::-1]
         xs.append(np.ascontiguousarray(x))
         ys.append(np.ascontiguousarray(y))
-    return torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(ys))[:, None]
+        cs.append(np.ascontiguousarray(c[::2, ::2]))
+    return (torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(ys))[:, None],
+            torch.from_numpy(np.stack(cs).astype(np.int64)))
 
 
 def train_network(data: Dataset, s: TrainSettings, log: TextIO | None = None) -> tuple[CarNet, list[dict[str, float]]]:
@@ -135,28 +142,38 @@ def train_network(data: Dataset, s: TrainSettings, log: TextIO | None = None) ->
     torch.manual_seed(s.seed)
     rng = np.random.default_rng([s.seed, 0x7EA1])
     model = CarNet(s.widths)
+    colours, types = PROBE_LABELS["color"], PROBE_LABELS["type"]
+    lookup = np.array([[colours.index(c), types.index(t)] for t, c in data.labels], dtype=np.int64).reshape(-1, 2)
     opt = torch.optim.AdamW(model.parameters(), lr=s.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=s.lr, total_steps=max(s.steps, 1), pct_start=0.1)
     history: list[dict[str, float]] = []
     model.train()
     t0 = time.perf_counter()
     for step in range(s.steps):
-        x, y = _crops(data, rng, s.batch, s.crop)
-        logits, _ = model(x)
+        x, y, cls = _crops(data, rng, s.batch, s.crop, lookup)
+        logits, feats = model(x)
         bce = F.binary_cross_entropy_with_logits(logits, y, pos_weight=torch.tensor(4.0))
         p = torch.sigmoid(logits)
         dice = 1 - (2 * (p * y).sum() + 1) / (p.sum() + y.sum() + 1)
-        loss = bce + dice
+        aux = model.aux(feats)
+        aux = aux[..., : cls.shape[1], : cls.shape[2]]
+        if bool((cls[..., 0] >= 0).any()):
+            attr = (F.cross_entropy(aux[:, :8], cls[..., 0], ignore_index=-1)
+                    + F.cross_entropy(aux[:, 8:], cls[..., 1], ignore_index=-1))
+        else:
+            attr = aux.sum() * 0.0
+        loss = bce + dice + 0.5 * attr
         opt.zero_grad()
         loss.backward()
         opt.step()
         sched.step()
         if step % 50 == 0 or step == s.steps - 1:
-            rec = {"step": step, "loss": loss.item(), "bce": bce.item(), "dice": dice.item(),
+            rec = {"step": step, "loss": loss.item(), "bce": bce.item(), "dice": dice.item(), "attr": attr.item(),
                    "lr": float(sched.get_last_lr()[0]), "elapsed_s": time.perf_counter() - t0}
             history.append(rec)
             if log:
-                print(f"train: step {step:5d} loss {rec['loss']:.4f} (bce {rec['bce']:.4f}, dice {rec['dice']:.4f}) "
+                print(f"train: step {step:5d} loss {rec['loss']:.4f} (bce {rec['bce']:.4f}, dice {rec['dice']:.4f}, "
+                      f"colour/type {rec['attr']:.4f}) "
                       f"lr {rec['lr']:.2e} [{rec['elapsed_s']:.0f} s]", file=log, flush=True)
     model.eval()
     return model, history
@@ -215,18 +232,22 @@ def train(s: TrainSettings, out: Path, log: TextIO | None = None) -> dict[str, A
     mean, std = feats.mean(axis=0), feats.std(axis=0) + 1e-6
     z = (feats - mean) / std
     probes, probe_acc = {}, {}
+    held_out = np.random.default_rng([s.seed, 0x4E1D]).random(len(which)) < 0.2  # validation views
     for name, labels in PROBE_LABELS.items():
         col = 0 if name == "type" else 1
         y = np.array([labels.index(data.labels[i][col]) for i in which])
-        w, b, acc = fit_probe(z, y, len(labels), s.probe_steps, s.seed)
+        w, b, acc = fit_probe(z[~held_out], y[~held_out], len(labels), s.probe_steps, s.seed)
+        logits = z[held_out] @ w.T + b
+        val = float((logits.argmax(axis=1) == y[held_out]).mean()) if held_out.any() else float("nan")
         probes[name] = {"labels": list(labels), "weight": torch.from_numpy(w), "bias": torch.from_numpy(b)}
-        probe_acc[name] = acc
+        probe_acc[name] = {"train": acc, "validation": val}
         if log:
-            print(f"probe: {name} on {len(y)} car views, training accuracy {acc:.3f}", file=log, flush=True)
+            print(f"probe: {name} on {int((~held_out).sum())} car views, training accuracy {acc:.3f}, "
+                  f"held-out accuracy {val:.3f} ({int(held_out.sum())} views)", file=log, flush=True)
     meta = {"settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(s).items()},
             "frames": int(len(data.inputs)), "car_views": int(len(which)), "data_s": round(t_data, 1),
             "network_s": round(t_net, 1), "total_s": round(time.perf_counter() - t0, 1),
-            "probe_train_accuracy": probe_acc, "final_loss": history[-1] if history else None}
+            "probe_accuracy": probe_acc, "final_loss": history[-1] if history else None}
     state = {"format": WEIGHTS_FORMAT, "widths": list(s.widths),
              "model": {k: v.half() if v.is_floating_point() else v for k, v in model.state_dict().items()},
              "feature_mean": torch.from_numpy(mean), "feature_std": torch.from_numpy(std), "probes": probes,
@@ -268,6 +289,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     record = train(s, Path(args.out), log=sys.stderr)
     m = record["meta"]
     print(f"{args.out}: {m['frames']} frames, {m['car_views']} car views; data {m['data_s']} s, network "
-          f"{m['network_s']} s, total {m['total_s']} s; probe accuracy (train) colour "
-          f"{m['probe_train_accuracy']['color']:.3f}, type {m['probe_train_accuracy']['type']:.3f}")
+          f"{m['network_s']} s, total {m['total_s']} s; probe held-out accuracy colour "
+          f"{m['probe_accuracy']['color']['validation']:.3f}, type {m['probe_accuracy']['type']['validation']:.3f}")
     return 0

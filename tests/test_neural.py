@@ -41,7 +41,7 @@ def frame():
 def test_training_writes_loadable_weights_and_a_log(tiny_weights: Path) -> None:
     log = json.loads(tiny_weights.with_suffix(".log.json").read_text())
     assert log["meta"]["settings"]["seeds"] == [11, 12]
-    assert set(log["meta"]["probe_train_accuracy"]) == {"color", "type"}
+    assert set(log["meta"]["probe_accuracy"]) == {"color", "type"}
     rt = load_runtime(tiny_weights)
     assert rt.probes["color"].labels[0] == "red" and rt.probes["type"].labels == ("sedan", "suv")
 

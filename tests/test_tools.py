@@ -16,6 +16,8 @@ from tools.registry import Registry, RegistryError, backend, tool
 from tools.toolkit import ObjectInfo, ToolConfig, Toolkit, ToolResources
 from tools.types import Detection, Mask, Point3D, ScoredLabels
 
+UNTRAINED = ToolConfig(backends={"find": "classical", "segment": "classical", "classify_object_attributes": "zeroshot",
+                                 "classify_object_types": "zeroshot"})
 API = ["classify_object_attributes", "classify_object_types", "crop", "find", "project_to_3d", "segment", "track"]
 
 
@@ -223,7 +225,7 @@ def test_oracle_needs_segmentation_and_objects(one_car) -> None:
 
 def test_classical_detector_finds_the_lone_car(one_car) -> None:
     sim, res, frame = one_car
-    kit = Toolkit(resources=res)
+    kit = Toolkit(UNTRAINED, res)
     dets = kit.find(frame, "car")
     truth = _car_mask(sim, frame, "red1").box
     assert len(dets) == 1 and Detection(truth, 1.0, "car").iou(dets[0]) > 0.6
@@ -238,7 +240,7 @@ def test_zero_shot_colour_on_a_clear_day(color: str) -> None:
     frame = sim.render(CameraPose.from_angles(-12.0, 0.0, 18.0, 0.0, -math.atan2(18.0, 12.0)))
     box = _car_mask(sim, frame, "c").box
     sim.close()
-    kit = Toolkit(resources=res)
+    kit = Toolkit(UNTRAINED, res)
     scores = kit.classify_object_attributes(frame, Detection(box, 1.0, "car"), list(mission.CAR_COLORS))
     assert sum(scores.values()) == pytest.approx(1.0)
     if color not in ("black", "silver"):  # dark and grey paint lose votes to asphalt, glass and concrete
@@ -252,13 +254,13 @@ def test_zero_shot_type_from_height(car_type: str) -> None:
     frame = sim.render(CameraPose.from_angles(-12.0, 0.0, 18.0, 0.0, -math.atan2(18.0, 12.0)))
     box = _car_mask(sim, frame, "c").box
     sim.close()
-    scores = Toolkit(resources=res).classify_object_types(frame, Detection(box, 1.0, "car"), ["sedan", "suv"])
+    scores = Toolkit(UNTRAINED, res).classify_object_types(frame, Detection(box, 1.0, "car"), ["sedan", "suv"])
     assert scores.best()[0] == car_type
 
 
 def test_crop_is_the_enlarged_box(one_car) -> None:
     _, res, frame = one_car
-    kit = Toolkit(resources=res)
+    kit = Toolkit(UNTRAINED, res)
     patch = kit.crop(frame, Detection((10.0, 20.0, 30.0, 30.0), 1.0, "car"), margin=0.0)
     assert patch.shape == (10, 20, 3)
     assert np.array_equal(patch, frame.rgb[20:30, 10:30])

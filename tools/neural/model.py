@@ -16,7 +16,10 @@ def _block(cin: int, cout: int, stride: int) -> nn.Sequential:
 
 
 class CarNet(nn.Module):
-    """Encoder-decoder: per-pixel car logits at full resolution and a feature map at 1/2 resolution."""
+    """Encoder-decoder: per-pixel car logits at full resolution and a feature map at 1/2 resolution.
+
+    `aux` (colour and type logits per pixel of the feature map) is trained with the mask so that the
+    features carry what the linear probes need; the probes, not `aux`, classify at run time."""
 
     def __init__(self, widths: tuple[int, int, int, int] = (16, 24, 32, 48)) -> None:
         super().__init__()
@@ -30,6 +33,8 @@ class CarNet(nn.Module):
         self.dec1 = _block(w2 + w1, w1, 1)
         self.dec0 = _block(w1 + w0, w0, 1)
         self.head = nn.Conv2d(w0, 1, 1)
+        # auxiliary per-pixel heads used only in training, so that the features carry colour and type
+        self.aux = nn.Conv2d(w1 + w2 + w3, 8 + 2, 1)
 
     @property
     def feature_dim(self) -> int:
