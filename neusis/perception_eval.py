@@ -25,6 +25,7 @@ backends or modules are not available is skipped with a note.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -535,7 +536,8 @@ def evaluate(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], frames
                 kits = {}
                 for n, cfg in chosen.items():
                     reg = Registry.discover(extra=cfg.modules) if cfg.modules else registry
-                    kits[n] = Toolkit(cfg, resources, reg)
+                    # each configuration gets its own shared store: no network output reused across them
+                    kits[n] = Toolkit(cfg, dataclasses.replace(resources, shared={}), reg)
                     choice.setdefault(n, dict(sorted(kits[n].choice.items())))
                 local = {n: _Stats() for n in kits}
                 for win in windows:

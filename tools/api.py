@@ -14,24 +14,24 @@ from .registry import tool
 from .types import Detection, Mask, Point3D, ScoredLabels, Track
 
 
-@tool(default="classical")
+@tool(default="neural")
 def find(frame: Frame, object_name: str) -> list[Detection]:
     """Find every instance of `object_name` (e.g. "car") in the frame, most confident first.
     Each Detection has a pixel box (x0, y0, x1, y1), a score in [0, 1] and the label asked for."""
 
 
-@tool(default="classical")
+@tool(default="neural")
 def segment(frame: Frame, detection: Detection) -> Mask:
     """The pixel mask of the object in `detection` (a bool array of the frame's size)."""
 
 
-@tool(default="zeroshot")
+@tool(default="neural")
 def classify_object_attributes(frame: Frame, detection: Detection, attributes: list[str]) -> ScoredLabels:
     """Probability of each attribute (colours such as "red", "white") for the object in `detection`;
     the probabilities over `attributes` sum to 1."""
 
 
-@tool(default="zeroshot")
+@tool(default="neural")
 def classify_object_types(frame: Frame, detection: Detection, types: list[str]) -> ScoredLabels:
     """Probability of each object type (e.g. "sedan", "suv") for the object in `detection`;
     the probabilities over `types` sum to 1."""

@@ -9,6 +9,7 @@ from typing import Any
 import cv2
 import numpy as np
 import torch
+from torch.ao.quantization import fuse_modules
 from torch.nn import functional as F
 
 from mission.frame import Frame
@@ -71,7 +72,10 @@ class CarNetRuntime:
                                f"expected {WEIGHTS_FORMAT!r})")
         self.model = CarNet(tuple(state["widths"]))  # type: ignore[arg-type]
         self.model.load_state_dict({k: v.float() for k, v in state["model"].items()})
-        self.model.eval().to(device)
+        self.model.eval()
+        for name in ("enc0", "enc1", "enc2", "enc3", "dec2", "dec1", "dec0"):  # fold batch norms: faster
+            fuse_modules(getattr(self.model, name), [["0", "1", "2"], ["3", "4", "5"]], inplace=True)
+        self.model.to(device=device, memory_format=torch.channels_last)
         self.device = device
         self.meta: dict[str, Any] = dict(state.get("meta", {}))
         self.feature_mean = np.asarray(state["feature_mean"], dtype=np.float32)
@@ -81,10 +85,11 @@ class CarNetRuntime:
         self.threshold, self.min_pixels, self.depth_edge_rel = threshold, min_pixels, depth_edge_rel
         self._last: tuple[Frame, list[Instance]] | None = None
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def _forward(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
         x = torch.from_numpy(network_input(frame))[None].to(self.device)
         x, h, w = _pad8(x)
+        x = x.contiguous(memory_format=torch.channels_last)
         logits, feats = self.model(x)
         prob = torch.sigmoid(logits)[0, 0, :h, :w].cpu().numpy()
         return prob, feats[0, :, : (h + 1) // 2, : (w + 1) // 2].cpu().numpy()
