@@ -110,6 +110,8 @@ def test_toolkit_rejects_unknown_tools_backends_and_options() -> None:
         Toolkit(ToolConfig(options={"find/classical": {"min_pixels": "many"}}))
     with pytest.raises(RegistryError, match="takes no options"):
         Toolkit(ToolConfig(options={"project_to_3d/pointcloud": {"x": 1}}))
+    with pytest.raises(RegistryError, match="unknown backend 'find/yolo'"):
+        Toolkit(ToolConfig(options={"find/yolo": {}}))
 
 
 def test_toolkit_checks_backend_signatures(tmp_path, monkeypatch) -> None:

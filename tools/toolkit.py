@@ -67,6 +67,15 @@ class Toolkit:
         if unknown:
             raise RegistryError(f"configuration names unknown tool(s): {', '.join(unknown)}; "
                                 f"known: {', '.join(sorted(self.registry.tools))}")
+        for key, raw in self.config.options.items():  # every option is checked, chosen backend or not
+            tool_name, _, backend_name = key.partition("/")
+            spec = self.registry.backends.get((tool_name, backend_name))
+            if spec is None:
+                raise RegistryError(f"options given for unknown backend '{key}' (write 'tool/backend')")
+            if spec.options is None and raw:
+                raise RegistryError(f"backend {key} takes no options, got {sorted(raw)}")
+            if spec.options is not None:
+                spec.options.model_validate(raw)
         self.choice: dict[str, str] = {}
         self._bound: dict[str, Callable[..., Any]] = {}
         for name, spec in self.registry.tools.items():
@@ -81,8 +90,6 @@ class Toolkit:
     def _instantiate(self, b: BackendSpec) -> Callable[..., Any]:
         key = f"{b.tool}/{b.name}"
         raw = self.config.options.get(key, {})
-        if b.options is None and raw:
-            raise RegistryError(f"backend {key} takes no options, got {sorted(raw)}")
         options = b.options.model_validate(raw) if b.options is not None else None
         tool_func = self.registry.tools[b.tool].func
         if b.is_class:
