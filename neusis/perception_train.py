@@ -41,11 +41,11 @@ CONDITIONS = (("clear", "day"), ("fog", "day"), ("rain", "day"), ("snow", "day")
 class TrainSettings:
     """What `neusis train perception` does; the defaults made the shipped weights."""
 
-    seeds: tuple[int, ...] = tuple(range(0, 48))
+    seeds: tuple[int, ...] = tuple(range(0, 64))
     frames_per_seed: int = 30
     width: int = 320
     height: int = 240
-    steps: int = 1200
+    steps: int = 2400
     batch: int = 16
     crop: int = 128
     lr: float = 2e-3
