@@ -47,7 +47,7 @@ def track(frame: Frame, detections: list[Detection]) -> list[Track]:
 @tool(default="pointcloud")
 def project_to_3d(frame: Frame, target: Mask | Detection, method: str | None = None) -> Point3D:
     """3D position (ENU metres, with a 3x3 covariance) of an object given its mask or detection.
-    method: "pointcloud" (robust mean of the masked depth points) or "bbox_center" (depth at the
+    method: "pointcloud" (robust centre of the masked depth points) or "bbox_center" (depth at the
     box centre); None uses the configured method."""
 
 

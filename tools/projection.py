@@ -35,12 +35,14 @@ def _ray_covariance(frame: Frame, centre: np.ndarray, range_m: float, extra_alon
 
 
 def project_pointcloud(frame: Frame, mask: Mask, max_points: int = 4000) -> Point3D:
-    """Mean of the masked depth points after rejecting outliers (background and ground leaking in).
+    """Robust centre of the masked depth points after rejecting outliers (background leaking in).
 
     Pixels without a depth return are dropped; the nearest dense depth cluster is kept (pixels
-    more than max(1.5 m, 3 robust sigmas) beyond the median of the nearer half are background);
-    the covariance is the spread of the inliers' mean plus a ray-aligned sensor model that grows
-    with range. Raises ValueError when no masked pixel has a depth.
+    more than max(1.5 m, 3 robust sigmas) from the median of the nearer half are background). The
+    centre is the middle of the inliers' 5-95 % extent on the ground plane (the plain mean leans
+    towards the camera, which sees only the near side) at their mean height; the covariance is the
+    spread of the inliers' mean plus a ray-aligned sensor model that grows with range. Raises
+    ValueError when no masked pixel has a depth.
     """
     if mask.pixels.shape != frame.depth.shape:
         raise ValueError(f"mask {mask.pixels.shape} does not match the frame {frame.depth.shape}")
