@@ -5,7 +5,7 @@ six weather/light conditions in turn, frames every 20 m along the evaluation's f
 (start -> AOIs -> lawnmower over each) at the mission altitude and the default gimbal pitch, plus
 a random jitter of altitude (20-40 m), yaw and pitch so that the network sees other views too.
 Labels come from the simulator's instance segmentation. Everything is seeded: the same command
-gives the same data; training is deterministic on one thread.
+gives the same data; training and the probes are seeded (bit-identical results also need one torch thread).
 """
 
 from __future__ import annotations
@@ -222,7 +222,6 @@ def fit_probe(x: np.ndarray, y: np.ndarray, n_classes: int, steps: int, seed: in
 
 def train(s: TrainSettings, out: Path, log: TextIO | None = None) -> dict[str, Any]:
     """The whole recipe: data, network, probes; writes the weights and `<out>.log.json`. Returns the log."""
-    torch.set_num_threads(max(1, torch.get_num_threads()))
     t0 = time.perf_counter()
     data = render_dataset(s, log)
     t_data = time.perf_counter() - t0
