@@ -192,8 +192,10 @@ def build_parser() -> argparse.ArgumentParser:
                            description="Train models from simulator frames of training seeds (< 50000).")
     train_sub = train.add_subparsers(dest="action", required=True, metavar="WHAT")
     from .perception_train import add_train_parser
+    from .probe_train import add_probe_parser
 
     add_train_parser(train_sub)
+    add_probe_parser(train_sub)
     return parser
 
 

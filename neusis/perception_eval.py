@@ -45,6 +45,7 @@ from mission.layout import CarSpec
 from mission.schema import Scenario
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
 from sim import BuiltinSimulator, SimConfig
+from tools.foundation import CheckpointError, ProbeError
 from tools.neural.runtime import WeightsError
 from tools.registry import Registry, RegistryError
 from tools.toolkit import ObjectInfo, ToolConfig, Toolkit, ToolResources
@@ -112,6 +113,11 @@ PRESETS: dict[str, tuple[ToolConfig, str]] = {
                                                                  "classify_object_types")}),
         "ground-truth perception from the segmentation (every car with >= 10 visible pixels), OC-SORT, "
         "point-cloud projection"),
+    "foundation": (
+        ToolConfig(backends={"find": "owlvit", "segment": "sam", "classify_object_attributes": "clip",
+                             "classify_object_types": "clip", "track": "ocsort", "project_to_3d": "pointcloud"}),
+        "foundation models from --checkpoint-dir (owlvit/, sam/, clip/): OWL-ViT find, SAM masks, zero-shot "
+        "CLIP colour and type, OC-SORT, point-cloud projection"),
 }
 
 
@@ -462,8 +468,9 @@ def _log(stream: TextIO | None, text: str) -> None:
         print(text, file=stream, flush=True)
 
 
-def available_configs(names: Sequence[str], registry: Registry | None = None) -> tuple[dict[str, ToolConfig], dict[str, str]]:
-    """The named presets whose backends exist, and a reason for each one skipped."""
+def available_configs(names: Sequence[str], registry: Registry | None = None,
+                      checkpoint_dir: Path | None = None) -> tuple[dict[str, ToolConfig], dict[str, str]]:
+    """The named presets whose backends exist and load, and a reason for each one skipped."""
     unknown = [n for n in names if n not in PRESETS]
     if unknown:
         raise EvalError(f"unknown configuration(s) {', '.join(unknown)}; known: {', '.join(PRESETS)}")
@@ -481,12 +488,12 @@ def available_configs(names: Sequence[str], registry: Registry | None = None) ->
         if missing:
             skipped[n] = f"backend(s) not registered: {', '.join(missing)}"
             continue
-        if any(b == "neural" for b in cfg.backends.values()):
-            try:  # the backends exist, but their weights may not
-                Toolkit(ToolConfig(backends={"find": "neural"}), registry=reg)
-            except WeightsError as exc:
-                skipped[n] = str(exc)
-                continue
+        try:  # the backends exist, but their weights or checkpoints may not (oracles need a simulator: not built)
+            files = {t: b for t, b in cfg.backends.items() if b != "oracle"}
+            Toolkit(cfg.model_copy(update={"backends": files}), ToolResources(checkpoint_dir=checkpoint_dir), registry=reg)
+        except (WeightsError, CheckpointError, ProbeError) as exc:
+            skipped[n] = str(exc)
+            continue
         ok[n] = cfg
     return ok, skipped
 
@@ -494,11 +501,12 @@ def available_configs(names: Sequence[str], registry: Registry | None = None) ->
 def evaluate(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], frames: int = 40,
              configs: Sequence[str] | None = None, size: tuple[int, int] = (320, 240), window: int = 10,
              render_threads: int = 2, frame_interval_s: float = FRAME_INTERVAL_S,
-             progress: TextIO | None = sys.stderr) -> dict[str, Any]:
+             progress: TextIO | None = sys.stderr, checkpoint_dir: Path | None = None) -> dict[str, Any]:
     """Run the benchmark; the results as a JSON-ready dict (see `format_tables`).
 
     `frames` per seed and condition, in windows of `window` consecutive frames `frame_interval_s`
-    seconds of flight (at SPEED_MPS) apart; `configs` names PRESETS entries (default all)."""
+    seconds of flight (at SPEED_MPS) apart; `configs` names PRESETS entries (default all);
+    `checkpoint_dir` holds the foundation models' checkpoints."""
     t_start = time.perf_counter()
     names = list(configs) if configs is not None else list(PRESETS)
     bad = [s for s in seeds if s not in EVALUATION_SEEDS]
@@ -511,7 +519,7 @@ def evaluate(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], frames
         raise EvalError(f"--frame-interval must be a positive number of seconds, got {frame_interval_s}")
     step_m = SPEED_MPS * frame_interval_s
     registry = Registry.discover()
-    chosen, skipped = available_configs(names, registry)
+    chosen, skipped = available_configs(names, registry, checkpoint_dir)
     for n, why in skipped.items():
         _log(progress, f"perception eval: skipping configuration '{n}': {why}")
     if not chosen:
@@ -531,7 +539,7 @@ def evaluate(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], frames
             sim = BuiltinSimulator(sim_config)
             try:
                 sim.reset(scenario)
-                resources = oracle_resources(sim)
+                resources = dataclasses.replace(oracle_resources(sim), checkpoint_dir=checkpoint_dir)
                 truths = _car_truths(sim)
                 kits = {}
                 for n, cfg in chosen.items():
@@ -838,6 +846,9 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.Argument
                    help=f"seconds of flight at {SPEED_MPS:g} m/s between frames (default {FRAME_INTERVAL_S:g}: "
                         f"every {STEP_M:g} m)")
     p.add_argument("--render-threads", type=_positive, default=2, help="renderer threads (default 2)")
+    p.add_argument("--checkpoint-dir", type=Path, default=None,
+                   help="directory with the foundation models' checkpoints (owlvit/, sam/, clip/) for the "
+                        "'foundation' configuration")
     p.add_argument("--out", default=None, help="directory for results.json and results.md")
     p.set_defaults(func=cmd_eval)
     return p
@@ -848,7 +859,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     try:
         res = evaluate(args.seeds, conditions_from(args), frames=args.frames, configs=args.configs,
                        size=args.size, window=args.window, render_threads=args.render_threads,
-                       frame_interval_s=args.frame_interval, progress=sys.stderr)
+                       frame_interval_s=args.frame_interval, progress=sys.stderr,
+                       checkpoint_dir=args.checkpoint_dir)
     except EvalError as exc:
         print(f"neusis: error: {exc}", file=sys.stderr)
         return 2

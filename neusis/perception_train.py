@@ -17,6 +17,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Iterator
 from typing import Any, TextIO
 
 import numpy as np
@@ -24,7 +25,7 @@ import torch
 from torch.nn import functional as F
 
 from mission import GeneratorRequest, TRAINING_SEEDS, generate_scenario
-from mission.frame import CameraPose
+from mission.frame import CameraPose, Frame
 from mission.io import atomic_write, atomic_write_text
 from sim import BuiltinSimulator, SimConfig
 from tools.neural.model import CarNet
@@ -70,41 +71,63 @@ class Dataset:
     labels: list[tuple[str, str]]  # (type, colour) per instance
 
 
-def render_dataset(s: TrainSettings, log: TextIO | None = None) -> Dataset:
+@dataclass(frozen=True, eq=False)
+class TrainingView:
+    """One rendered training frame and the labels of the cars in it (segmentation id -> (type, colour))."""
+
+    frame: Frame
+    cars: dict[int, tuple[str, str]]
+    seed: int
+    condition: tuple[str, str]
+
+
+def training_views(s: TrainSettings) -> Iterator[TrainingView]:
     """Render the training frames of the settings' seeds (see the module docstring for the recipe)."""
     rng = np.random.default_rng([s.seed, 0xDA7A])
-    inputs, masks, insts, labels = [], [], [], []
     for k, seed in enumerate(s.seeds):
         weather, tod = CONDITIONS[k % len(CONDITIONS)]
         scenario = generate_scenario(GeneratorRequest(seed=seed, weather=weather, time_of_day=tod))
         sim = BuiltinSimulator(SimConfig(width=s.width, height=s.height, segmentation=True))
-        sim.reset(scenario)
-        cars = {c.id: c for c in sim.world.cars}
-        car_of = {o.id: cars[o.name] for o in sim.mesh.objects if o.kind == "car"}
-        poses = flight_poses(scenario)
-        pick = rng.choice(len(poses), size=min(s.frames_per_seed, len(poses)), replace=False)
-        for i in sorted(int(p) for p in pick):
-            base = poses[i]
-            fwd = base.rotation[:, 2]
-            yaw = math.atan2(fwd[1], fwd[0]) + rng.normal(0.0, 0.6)
-            pitch = -math.radians(rng.uniform(35.0, 75.0))
-            x, y, _ = base.position
-            frame = sim.render(CameraPose.from_angles(float(x), float(y), float(rng.uniform(20.0, 40.0)), yaw, pitch))
-            seg = frame.seg
-            assert seg is not None
-            inst = np.full(seg.shape, -1, dtype=np.int16)
-            for oid in np.unique(seg):
-                car = car_of.get(int(oid))
-                if car is not None:
-                    inst[seg == oid] = len(labels)
-                    labels.append((car.type, car.color))
-            inputs.append(network_input(frame).astype(np.float16))
-            masks.append(inst >= 0)
-            insts.append(inst)
-        sim.close()
-        if log:
-            print(f"data: seed {seed} ({weather}/{tod}) -> {len(inputs)} frames, {len(labels)} car views", file=log,
-                  flush=True)
+        try:
+            sim.reset(scenario)
+            cars = {c.id: c for c in sim.world.cars}
+            car_of = {o.id: (cars[o.name].type, cars[o.name].color) for o in sim.mesh.objects if o.kind == "car"}
+            poses = flight_poses(scenario)
+            pick = rng.choice(len(poses), size=min(s.frames_per_seed, len(poses)), replace=False)
+            for i in sorted(int(p) for p in pick):
+                base = poses[i]
+                fwd = base.rotation[:, 2]
+                yaw = math.atan2(fwd[1], fwd[0]) + rng.normal(0.0, 0.6)
+                pitch = -math.radians(rng.uniform(35.0, 75.0))
+                x, y, _ = base.position
+                frame = sim.render(CameraPose.from_angles(float(x), float(y), float(rng.uniform(20.0, 40.0)), yaw, pitch))
+                assert frame.seg is not None
+                yield TrainingView(frame, car_of, seed, (weather, tod))
+        finally:
+            sim.close()
+
+
+def render_dataset(s: TrainSettings, log: TextIO | None = None) -> Dataset:
+    """The training frames as network inputs, car masks and per-instance labels."""
+    inputs, masks, insts, labels = [], [], [], []
+    last_seed = None
+    for view in training_views(s):
+        if log and last_seed is not None and view.seed != last_seed:
+            print(f"data: seed {last_seed} -> {len(inputs)} frames, {len(labels)} car views", file=log, flush=True)
+        last_seed = view.seed
+        seg = view.frame.seg
+        assert seg is not None
+        inst = np.full(seg.shape, -1, dtype=np.int16)
+        for oid in np.unique(seg):
+            car = view.cars.get(int(oid))
+            if car is not None:
+                inst[seg == oid] = len(labels)
+                labels.append(car)
+        inputs.append(network_input(view.frame).astype(np.float16))
+        masks.append(inst >= 0)
+        insts.append(inst)
+    if log and last_seed is not None:
+        print(f"data: seed {last_seed} -> {len(inputs)} frames, {len(labels)} car views", file=log, flush=True)
     return Dataset(np.stack(inputs), np.stack(masks), np.stack(insts), labels)
 
 
