@@ -1,1 +1,6 @@
-"""GRiD: the per-frame perception, grounding and reasoning pipeline (program per EOI -> observations). Arrives with the reasoner/GRiD issue."""
+"""GRiD: the per-frame pipeline (program per EOI, run in the sandbox) -> typed observations for the world model."""
+
+from .observations import FrameObservations, Observation
+from .pipeline import EOIProgram, Grid
+
+__all__ = ["EOIProgram", "FrameObservations", "Grid", "Observation"]

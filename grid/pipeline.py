@@ -1,0 +1,143 @@
+"""GRiD's per-frame pipeline: each EOI's program on the frame in the sandbox, tool results shared, typed observations out.
+
+A program that fails (validation, error, timeout, memory, wrong return type) is replaced by the
+offline synthesizer's program for the rest of the mission, and the fallback runs on the same frame
+with the tool results already computed, so no frame is lost.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from mission.descriptions import Description
+from mission.frame import Frame
+from mission.vocabulary import CAR_COLORS, CAR_TYPES
+from reasoner.program import Candidate, EOIQuery, Program, ProgramError
+from reasoner.reasoner import ProgramRecord, Reasoner
+from reasoner.sandbox import ExecResult, Sandbox
+from reasoner.synthesizer import synthesize
+from tools.types import Detection, ScoredLabels
+
+from .observations import FrameObservations, Observation
+
+log = logging.getLogger("neusis.grid")
+
+
+@dataclass
+class EOIProgram:
+    """An EOI, the program that looks for it, and the fallback that replaces the program if it fails."""
+
+    eoi_id: str
+    description: Description
+    program: Program
+    fallback: Program
+    record: ProgramRecord | None = None
+    failed: ProgramError | None = None
+
+    @property
+    def query(self) -> EOIQuery:
+        return EOIQuery.from_description(self.eoi_id, self.description)
+
+
+def _known(labels: ScoredLabels | None, vocab: tuple[str, ...]) -> dict[str, float] | None:
+    """A distribution restricted to the vocabulary (None when it names none of it)."""
+    if labels is None:
+        return None
+    kept = {k.lower(): v for k, v in labels.items() if k.lower() in vocab}
+    return kept if kept and sum(kept.values()) > 0 else None
+
+
+class Grid:
+    """Runs the mission's EOI programs on frames; `process(frame)` gives the frame's observations."""
+
+    def __init__(self, sandbox: Sandbox, eois: Sequence[EOIProgram]) -> None:
+        if len({e.eoi_id for e in eois}) != len(eois):
+            raise ValueError("EOI ids must be unique")
+        self.sandbox = sandbox
+        self.eois = {e.eoi_id: e for e in eois}
+        programs = {}
+        for e in eois:
+            programs[self._key(e.eoi_id, e.program)] = e.program
+            programs[self._key(e.eoi_id, e.fallback)] = e.fallback
+        errors = sandbox.load(programs)
+        for e in eois:
+            err = errors.get(self._key(e.eoi_id, e.program))
+            if err is not None:
+                log.warning("program for %s does not load (%s); using the fallback", e.eoi_id, err)
+                e.failed = err
+            ferr = errors.get(self._key(e.eoi_id, e.fallback))
+            if ferr is not None:
+                raise RuntimeError(f"the fallback program for {e.eoi_id} does not load: {ferr}")
+        self.frames = 0
+
+    @staticmethod
+    def _key(eoi_id: str, program: Program) -> str:
+        return f"{eoi_id}:{program.digest}"
+
+    @classmethod
+    def for_descriptions(cls, descriptions: Sequence[tuple[str, str]], reasoner: Reasoner, sandbox: Sandbox) -> "Grid":
+        """Programs for (eoi_id, description) pairs from the reasoner, fallbacks from the synthesizer."""
+        eois = []
+        for eoi_id, text in descriptions:
+            record = reasoner.program_for(text, eoi_id)
+            fallback = synthesize(record.description, reasoner.tools)
+            eois.append(EOIProgram(eoi_id, record.description, record.program, fallback, record))
+        return cls(sandbox, eois)
+
+    def active(self, eoi_id: str) -> Program:
+        """The program that runs for an EOI now (the fallback after a failure)."""
+        e = self.eois[eoi_id]
+        return e.fallback if e.failed is not None else e.program
+
+    def reset(self) -> None:
+        """Forget tool state (tracks) before a new mission."""
+        self.sandbox.reset()
+
+    def process(self, frame: Frame) -> FrameObservations:
+        """Run every EOI's program on the frame; the merged observations, errors and timings."""
+        t0 = time.perf_counter()
+        ids = list(self.eois)
+        jobs = [(self._key(i, self.active(i)), self.eois[i].query) for i in ids]
+        results: dict[str, ExecResult] = dict(zip(ids, self.sandbox.run_frame(frame, jobs)))
+        errors: dict[str, ProgramError] = {}
+        switched = []
+        for i, r in list(results.items()):
+            e = self.eois[i]
+            if r.error is not None and e.failed is None:
+                log.warning("program for %s failed on frame %d (%s); switching to the fallback", i, frame.index, r.error)
+                errors[i] = r.error
+                e.failed = r.error
+                switched.append(i)
+            elif r.error is not None:
+                errors[i] = r.error
+        if switched:
+            again = self.sandbox.run_frame(frame, [(self._key(i, self.eois[i].fallback), self.eois[i].query)
+                                                   for i in switched], same_frame=True)
+            for i, r in zip(switched, again):
+                results[i] = r
+                if r.error is not None:
+                    errors[i] = r.error
+        obs = self._merge(frame, {i: r.candidates for i, r in results.items() if r.error is None})
+        return FrameObservations(frame.index, frame.t, frame.camera, frame.pose, obs, errors, tuple(switched),
+                                 time.perf_counter() - t0, {i: r.seconds for i, r in results.items()})
+
+    def _merge(self, frame: Frame, found: Mapping[str, Sequence[Candidate]]) -> tuple[Observation, ...]:
+        by_det: dict[Detection, list[tuple[str, Candidate]]] = {}
+        for eoi, cands in found.items():
+            for c in cands:
+                by_det.setdefault(c.detection, []).append((eoi, c))
+        out = []
+        for det, items in by_det.items():
+            first = items[0][1]
+            colors = next((c.colors for _, c in items if c.colors is not None), None)
+            types = next((c.types for _, c in items if c.types is not None), None)
+            track = next((c.track_id for _, c in items if c.track_id is not None), None)
+            pc, pt = _known(colors, CAR_COLORS), _known(types, CAR_TYPES)
+            matches = {eoi: self.eois[eoi].description.match_probability(pc, pt) for eoi in dict(items)}
+            out.append(Observation(frame.index, frame.t, det, first.point, colors, types, track, matches,
+                                   frame.camera, frame.pose))
+        out.sort(key=lambda o: -o.detection.score)
+        return tuple(out)

@@ -1,0 +1,100 @@
+"""Prompt assembly from the template files in `prompts/`: strict placeholders, a content-hash version."""
+
+from __future__ import annotations
+
+import hashlib
+import string
+from dataclasses import dataclass
+from pathlib import Path
+
+from mission.descriptions import Description
+
+from .llm import Message
+
+#: The folder of the shipped templates and few-shot examples.
+PROMPTS_DIR = Path(__file__).resolve().parent.parent / "prompts"
+SYSTEM, USER, EXAMPLES = "program_system.txt", "program_user.txt", "examples"
+_PLACEHOLDERS = {SYSTEM: {"api"}, USER: {"examples", "description", "formula", "template"}}
+
+
+class PromptError(ValueError):
+    """A template is missing, has an unknown placeholder, or lacks a value for one."""
+
+
+@dataclass(frozen=True)
+class FewShot:
+    """A few-shot example program and the description it answers."""
+
+    name: str
+    description: str
+    code: str
+
+
+@dataclass(frozen=True)
+class PromptSet:
+    """The templates and examples of one prompt folder; `version` is their content hash."""
+
+    directory: Path
+    system: str
+    user: str
+    examples: tuple[FewShot, ...]
+
+    @classmethod
+    def load(cls, directory: Path = PROMPTS_DIR) -> "PromptSet":
+        """Read and check the folder's templates (placeholders known, none missing) and examples."""
+        texts = {}
+        for name, wanted in _PLACEHOLDERS.items():
+            path = directory / name
+            if not path.is_file():
+                raise PromptError(f"prompt template {path} does not exist")
+            text = path.read_text(encoding="utf-8")
+            try:
+                found = set(string.Template(text).get_identifiers())
+            except ValueError as exc:
+                raise PromptError(f"{path}: bad placeholder ({exc})") from exc
+            if not string.Template(text).is_valid():
+                raise PromptError(f"{path}: a '$' that is not a placeholder (write '$$')")
+            unknown, missing = found - wanted, wanted - found
+            if unknown or missing:
+                raise PromptError(f"{path}: placeholders {sorted(found)}; unknown {sorted(unknown)}, "
+                                  f"missing {sorted(missing)} (expected {sorted(wanted)})")
+            texts[name] = text
+        examples = []
+        for path in sorted((directory / EXAMPLES).glob("*.py")):
+            code = path.read_text(encoding="utf-8")
+            first, _, rest = code.partition("\n")
+            if not first.startswith("# description:"):
+                raise PromptError(f"{path}: the first line must be '# description: <the description it answers>'")
+            examples.append(FewShot(path.stem, first.split(":", 1)[1].strip(), rest))
+        return cls(directory, texts[SYSTEM], texts[USER], tuple(examples))
+
+    @property
+    def version(self) -> str:
+        """Content hash of the templates and examples (part of the program-cache key)."""
+        h = hashlib.sha256()
+        for part in (self.system, self.user, *(f"{e.name}\0{e.description}\0{e.code}" for e in self.examples)):
+            h.update(part.encode())
+            h.update(b"\0\0")
+        return h.hexdigest()[:16]
+
+    def messages(self, description: Description, api: str) -> list[Message]:
+        """The chat messages asking for a program for `description`, with the given API section."""
+        shots = "\n\n".join(f'Description: "{e.description}"\n```python\n{e.code.strip()}\n```' for e in self.examples)
+        try:
+            system = string.Template(self.system).substitute(api=api)
+            user = string.Template(self.user).substitute(examples=shots, description=description.text,
+                                                         formula=description.formula_text, template=description.template)
+        except (KeyError, ValueError) as exc:
+            raise PromptError(f"cannot fill the prompt templates in {self.directory}: {exc}") from exc
+        return [Message("system", system), Message("user", user)]
+
+
+def extract_code(reply: str) -> str:
+    """The program in an LLM reply: the first ```python block, else the first ``` block, else the reply."""
+    for opener in ("```python", "```py", "```"):
+        start = reply.find(opener)
+        if start >= 0:
+            body = reply[start + len(opener):]
+            end = body.find("```")
+            return (body if end < 0 else body[:end]).strip("\n") + "\n"
+    return reply.strip("\n") + "\n"
