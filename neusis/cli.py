@@ -196,6 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_train_parser(train_sub)
     add_probe_parser(train_sub)
+    from .reason_cli import add_reason_parsers
+
+    add_reason_parsers(sub)
     return parser
 
 

@@ -7,3 +7,18 @@ from hypothesis import settings
 settings.register_profile("ci", derandomize=True, deadline=None)
 if os.environ.get("CI"):
     settings.load_profile("ci")
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def real_frame():
+    """The start frame of evaluation scenario 50000 (cars in view), from the built-in simulator."""
+    from mission.generator import GeneratorRequest, generate_scenario
+    from sim.simulator import BuiltinSimulator, SimConfig
+
+    sim = BuiltinSimulator(SimConfig())
+    frame = sim.reset(generate_scenario(GeneratorRequest(seed=50000)))
+    sim.close()
+    return frame
