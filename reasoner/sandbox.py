@@ -37,6 +37,7 @@ from tools.toolkit import ToolConfig, Toolkit, ToolResources
 from tools.types import Detection, Mask, Point3D, ScoredLabels, Track
 
 from .doubles import contract_doubles, trial_frame
+from .framebuffer import FrameReader, FrameWriter, readonly
 from .program import Candidate, EOIQuery, Program, ProgramError
 from .validate import SAFE_BUILTINS, SAFE_EXCEPTIONS, validate_program
 
@@ -52,6 +53,7 @@ class SandboxConfig(BaseModel):
     hard_timeout_s: float = Field(5.0, gt=0, description="grace after the budgets before the worker is killed")
     max_print_lines: int = Field(50, ge=0)
     max_candidates: int = Field(500, ge=1, description="a program returning more is an error")
+    trace: bool = Field(False, description="record every tool call and its result in ExecResult.calls (debugging)")
 
 
 class ToolError(Exception):
@@ -67,6 +69,17 @@ class SandboxError(RuntimeError):
 
 
 @dataclass(frozen=True)
+class ToolCall:
+    """One tool call of a traced run: the tool, its arguments, its result, and whether it came from the frame's memo."""
+
+    tool: str
+    args: tuple[Any, ...]
+    result: Any
+    seconds: float
+    shared: bool
+
+
+@dataclass(frozen=True)
 class ExecResult:
     """One program run: its candidates, or a structured error; wall time and captured prints."""
 
@@ -74,6 +87,7 @@ class ExecResult:
     error: ProgramError | None = None
     seconds: float = 0.0
     prints: tuple[str, ...] = ()
+    calls: tuple[ToolCall, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -87,6 +101,7 @@ class _State:
     memo: dict[Any, Any] = field(default_factory=dict)
     tracked: Any = None
     prints: list[str] = field(default_factory=list)
+    calls: list[ToolCall] | None = None
 
 
 def _key(value: Any) -> Any:
@@ -135,10 +150,13 @@ class Executor:
             key = (name, _key(args), _key(tuple(sorted(kwargs.items()))))
             hit = state.memo.get(key)
             if hit is not None:
+                if state.calls is not None:
+                    state.calls.append(ToolCall(name, args, hit[0], 0.0, True))
                 return hit[0]
             if stateful and state.tracked is not None:
                 raise ToolError(f"{name} was already called in this frame with other detections; call it once per frame")
             state.in_tool += 1
+            t0 = time.perf_counter()
             try:
                 out = impl(*args, **kwargs)
             except (ValueError, TypeError, KeyError, IndexError) as exc:
@@ -148,6 +166,8 @@ class Executor:
             if state.expired:
                 raise SandboxTimeout()
             state.memo[key] = (out, args, kwargs)  # the arguments stay alive: their ids stay unique
+            if state.calls is not None:
+                state.calls.append(ToolCall(name, args + tuple(kwargs.values()), out, time.perf_counter() - t0, False))
             if stateful:
                 state.tracked = key
             return out
@@ -230,23 +250,26 @@ class Executor:
 
     def _run(self, func: FunctionType, key: str, frame: Frame, query: EOIQuery) -> ExecResult:
         self.state.prints = []
+        self.state.calls = [] if self.config.trace else None
         t0 = time.perf_counter()
         value = self._timed(lambda: func(frame, query), key)
         seconds = time.perf_counter() - t0
         prints = tuple(self.state.prints)
+        calls = tuple(self.state.calls or ())
+        self.state.calls = None
         if isinstance(value, ProgramError):
-            return ExecResult(error=value, seconds=seconds, prints=prints)
+            return ExecResult(error=value, seconds=seconds, prints=prints, calls=calls)
         if not isinstance(value, list) or not all(isinstance(c, Candidate) for c in value):
             what = type(value).__name__ if not isinstance(value, list) else "a list holding " + ", ".join(
                 sorted({type(c).__name__ for c in value if not isinstance(c, Candidate)}))
             return ExecResult(error=ProgramError("return_type", "TypeError",
                                                  f"the program must return a list of Candidate, got {what}"),
-                              seconds=seconds, prints=prints)
+                              seconds=seconds, prints=prints, calls=calls)
         if len(value) > self.config.max_candidates:
             return ExecResult(error=ProgramError("return_type", "ValueError", f"the program returned {len(value)} "
                                                  f"candidates (at most {self.config.max_candidates})"),
-                              seconds=seconds, prints=prints)
-        return ExecResult(tuple(value), None, seconds, prints)
+                              seconds=seconds, prints=prints, calls=calls)
+        return ExecResult(tuple(value), None, seconds, prints, calls)
 
     def begin_frame(self) -> None:
         """Forget the previous frame's tool results."""
@@ -309,8 +332,9 @@ def _make_executor(tools: ToolConfig, resources: ToolResources, config: SandboxC
 def worker_main(conn: Connection) -> None:
     """The worker process: receive the tool configuration, build and warm up the toolkit, cap memory, serve."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's business
+    reader: FrameReader | None = None
     try:
-        tools, resources, config = conn.recv()
+        tools, resources, config, frames_path = conn.recv()
         ex = _make_executor(tools, resources, config)
         warm = trial_frame(320, 240)
         try:
@@ -336,10 +360,13 @@ def worker_main(conn: Connection) -> None:
         if op == "load":
             conn.send(("loaded", {k: ex.load(k, p) for k, p in msg[1].items()}))
         elif op == "frame":
-            _, frame, jobs = msg
-            if frame is None:  # more jobs on the last frame: its tool results are reused
+            _, sent, jobs = msg
+            if sent is None:  # more jobs on the last frame: its tool results are reused
                 frame = last
             else:
+                if reader is None:
+                    reader = FrameReader(frames_path)
+                frame = reader.read(sent)
                 ex.begin_frame()
                 last = frame
             for i, (key, query) in enumerate(jobs):
@@ -362,8 +389,10 @@ class Sandbox:
         self.config = config or SandboxConfig()
         self._programs: dict[str, Program] = {}
         self._local: Executor | None = None
+        self._local_frame: Frame | None = None
         self._proc: subprocess.Popen[bytes] | None = None
         self._conn: Connection | None = None
+        self._frames: FrameWriter | None = None
         self.restarts = 0
         if self.config.isolation == "none":
             self._local = _make_executor(self.tools, self.resources, self.config)
@@ -386,7 +415,9 @@ class Sandbox:
                     self._kill()
                     raise SandboxError("the sandbox worker did not connect within 120 s") from None
         self._conn = parent
-        parent.send((self.tools, self.resources, self.config))
+        if self._frames is None:
+            self._frames = FrameWriter()
+        parent.send((self.tools, self.resources, self.config, str(self._frames.path)))
         if not parent.poll(120):
             self._kill()
             raise SandboxError("the sandbox worker did not start within 120 s")
@@ -446,6 +477,9 @@ class Sandbox:
                 except subprocess.TimeoutExpired:
                     pass
         self._kill()
+        if self._frames is not None:
+            self._frames.close()
+            self._frames = None
 
     def __enter__(self) -> "Sandbox":
         return self
@@ -486,9 +520,10 @@ class Sandbox:
         `same_frame`: the frame is the previous call's, whose tool results (and tracker step) are reused.
         A job whose worker had to be killed gets a timeout or crash error; the rest run in a new worker."""
         if self._local is not None:
-            if not same_frame:
+            if not same_frame or self._local_frame is None:
                 self._local.begin_frame()
-            return [self._local.run(k, frame, q) for k, q in jobs]
+                self._local_frame = readonly(frame)
+            return [self._local.run(k, self._local_frame, q) for k, q in jobs]
         results: list[ExecResult | None] = [None] * len(jobs)
         start = 0
         restarts_before = self.restarts
@@ -496,7 +531,8 @@ class Sandbox:
             conn = self._ensure()
             todo = list(jobs[start:])
             fresh = self.restarts != restarts_before or not same_frame or start > 0
-            conn.send(("frame", frame if fresh else None, todo))
+            assert self._frames is not None
+            conn.send(("frame", self._frames.write(frame) if fresh else None, todo))
             limit = self.config.time_budget_ms / 1000 + self.config.hard_timeout_s
             done = False
             while not done:

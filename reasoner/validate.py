@@ -35,7 +35,7 @@ FORBIDDEN_ATTRIBUTES = frozenset({
     "gi_frame", "gi_code", "gi_yieldfrom", "cr_frame", "cr_code", "cr_await", "ag_frame", "ag_code", "f_globals",
     "f_locals", "f_builtins", "f_back", "f_code", "f_trace", "tb_frame", "tb_next", "co_code", "co_consts",
     "func_globals", "func_code", "mro", "format", "format_map", "tofile", "dump", "dumps", "ctypes", "load",
-    "save", "fromfile", "memmap", "setflags", "base", "data", "with_traceback", "register", "system", "popen",
+    "save", "fromfile", "memmap", "setflags", "flags", "base", "data", "put", "itemset", "resize", "with_traceback", "register", "system", "popen",
     "modules", "builtins", "globals", "locals", "vars", "getattr", "setattr", "delattr", "exec", "eval",
     "compile", "open", "read", "write", "__import__",
 })

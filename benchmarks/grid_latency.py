@@ -1,0 +1,114 @@
+"""GRiD benchmark: per-frame latency for 1, 2 and 4 EOIs, and what the sandbox adds per program.
+
+    .venv/bin/python benchmarks/grid_latency.py [--seed 50000] [--frames 30] [--repeats 3]
+
+Frames (320x240) are rendered once along the evaluation flight of one scenario. Each configuration
+runs the synthesizer's programs for 1, 2 and 4 EOI descriptions on the same frames, interleaved
+frame by frame so background load hits them alike:
+  direct   the programs exec'd in this process, calling the Toolkit with no sandbox at all (tool
+           results shared within a frame, as in GRiD, so the difference is the sandbox's cost);
+  sandbox  GRiD with the process sandbox (validation, restricted globals, timer, shared tool
+           results, frames sent to the worker, candidates back, observations merged).
+Two tool sets: the default backends (CarNet + OC-SORT + point cloud) and the oracle (cheap tools,
+so the sandbox's own cost stands out). Prints medians; the overhead is sandbox minus direct per
+frame, divided by the number of programs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from typing import Any
+
+from grid import Grid
+from mission import GeneratorRequest, generate_scenario
+from neusis.perception_eval import flight_poses, oracle_resources
+from reasoner import Candidate, Reasoner, Sandbox, SandboxConfig, ToolError
+from sim import BuiltinSimulator, SimConfig
+from tools import Detection, Registry, ToolConfig, Toolkit, ToolResources
+
+DESCRIPTIONS = ["a red SUV", "a blue or green sedan", "a car that is not white", "a silver sedan"]
+ORACLE = ToolConfig(backends={t: "oracle" for t in ("find", "segment", "classify_object_attributes",
+                                                    "classify_object_types")})
+
+
+def memoised(kit: Toolkit, memo: dict[Any, Any]) -> dict[str, Any]:
+    """The toolkit's functions, sharing results within a frame (as GRiD does), in this process."""
+
+    def wrap(name: str, fn: Any) -> Any:
+        def call(*args: Any) -> Any:
+            key = (name, *(a if isinstance(a, (str, Detection)) else tuple(a) if isinstance(a, list) else id(a)
+                          for a in args))
+            if key not in memo:
+                try:
+                    memo[key] = fn(*args)
+                except ValueError as exc:
+                    raise ToolError(str(exc)) from None
+            return memo[key]
+        return call
+
+    return {n: wrap(n, f) for n, f in kit.namespace().items()}
+
+
+def direct_runner(kit: Toolkit, codes: list[str], memo: dict[Any, Any]) -> Any:
+    """The programs exec'd with the toolkit's (memoised) functions: no validation, no sandbox, no process."""
+    funcs = []
+    for code in codes:
+        g: dict[str, Any] = {**memoised(kit, memo), "Candidate": Candidate, "ToolError": ToolError}
+        exec(code, g)  # noqa: S102 - trusted, synthesizer-written code: this is the no-sandbox baseline
+        funcs.append(g["find_eoi"])
+    return funcs
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seed", type=int, default=50000)
+    ap.add_argument("--frames", type=int, default=30)
+    ap.add_argument("--repeats", type=int, default=3, help="passes over the frames (tracker reset between)")
+    args = ap.parse_args()
+
+    scenario = generate_scenario(GeneratorRequest(seed=args.seed))
+    sim = BuiltinSimulator(SimConfig(segmentation=True))
+    sim.reset(scenario)
+    poses = flight_poses(scenario)
+    frames = [sim.render(p) for p in poses[: args.frames]]
+    oracle_res = oracle_resources(sim)
+    sim.close()
+    registry = Registry.discover()
+    reasoner = Reasoner(registry)
+    print(f"GRiD benchmark: seed {args.seed}, {len(frames)} frames at 320x240, {args.repeats} passes")
+    for label, tools, res in (("default backends", ToolConfig(), ToolResources()), ("oracle tools", ORACLE, oracle_res)):
+        for n in (1, 2, 4):
+            descs = [(f"e{i + 1}", DESCRIPTIONS[i]) for i in range(n)]
+            with Sandbox(tools, res, SandboxConfig()) as sb:
+                grid = Grid.for_descriptions(descs, reasoner, sb)
+                kit = Toolkit(tools, res)
+                memo: dict[Any, Any] = {}
+                funcs = direct_runner(kit, [grid.active(e).code for e, _ in descs], memo)
+                queries = [grid.eois[e].query for e, _ in descs]
+                t_direct, t_grid, inner = [], [], []
+                for _ in range(args.repeats):
+                    grid.reset()
+                    kit.reset()
+                    for f in frames:
+                        t0 = time.perf_counter()
+                        memo.clear()
+                        for fn, q in zip(funcs, queries):
+                            fn(f, q)
+                        t1 = time.perf_counter()
+                        out = grid.process(f)
+                        t2 = time.perf_counter()
+                        assert not out.errors, out.errors
+                        t_direct.append(t1 - t0)
+                        t_grid.append(t2 - t1)
+                        inner.append(sum(out.program_seconds.values()))
+                d, g = statistics.median(t_direct) * 1e3, statistics.median(t_grid) * 1e3
+                per = statistics.median([(b - a) / n for a, b in zip(t_direct, t_grid)]) * 1e3
+                print(f"{label:17} {n} EOI(s): GRiD {g:6.1f} ms/frame (p90 {sorted(t_grid)[int(0.9 * len(t_grid))] * 1e3:6.1f}), "
+                      f"direct {d:6.1f} ms, sandbox overhead {per:+5.2f} ms per program per frame (median of paired "
+                      f"differences); programs' own time in the worker {statistics.median(inner) * 1e3:6.1f} ms")
+
+
+if __name__ == "__main__":
+    main()
