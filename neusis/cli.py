@@ -197,8 +197,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_train_parser(train_sub)
     add_probe_parser(train_sub)
     from .reason_cli import add_reason_parsers
+    from .worldmodel_eval import add_explain_parser, add_worldmodel_parser
 
     add_reason_parsers(sub)
+    add_worldmodel_parser(sub)
+    add_explain_parser(sub)
     return parser
 
 

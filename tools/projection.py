@@ -34,6 +34,19 @@ def _ray_covariance(frame: Frame, centre: np.ndarray, range_m: float, extra_alon
     return (sd_across ** 2) * np.eye(3) + (sd_along ** 2 - sd_across ** 2) * np.outer(ray, ray)
 
 
+#: How many masked depth points a Point3D carries for the world model (evenly thinned).
+SAMPLES = 256
+
+
+def robust_centre(pts: np.ndarray) -> np.ndarray:
+    """Centre of an object's visible surface points: the middle of their 5-95 % ground extent, at their mean height."""
+    centre = pts.mean(axis=0)
+    if len(pts) >= 8:  # the visible surface's mean leans towards the camera: use the extent's middle
+        lo, hi = np.percentile(pts[:, :2], [5, 95], axis=0)
+        centre[:2] = (lo + hi) / 2
+    return centre
+
+
 def project_pointcloud(frame: Frame, mask: Mask, max_points: int = 4000) -> Point3D:
     """Robust centre of the masked depth points after rejecting outliers (background leaking in).
 
@@ -59,14 +72,14 @@ def project_pointcloud(frame: Frame, mask: Mask, max_points: int = 4000) -> Poin
     mad = np.median(np.abs(d - near)) * 1.4826
     inlier = np.abs(d - near) <= max(1.5, 3.0 * mad)
     pts = backproject(frame, u[inlier], v[inlier], d[inlier])
-    centre = pts.mean(axis=0)
-    if len(pts) >= 8:  # the visible surface's mean leans towards the camera: use the extent's middle
-        lo, hi = np.percentile(pts[:, :2], [5, 95], axis=0)
-        centre[:2] = (lo + hi) / 2
+    centre = robust_centre(pts)
+    pick = np.linspace(0, len(d) - 1, min(SAMPLES, len(d))).astype(np.int64)
+    samples = backproject(frame, u[pick], v[pick], d[pick]).astype(np.float32)
     spread = np.cov(pts.T) / len(pts) if len(pts) > 3 else np.zeros((3, 3))
     cov = _ray_covariance(frame, centre, float(np.median(d[inlier]))) + spread
     return Point3D(centre, cov, n_points=int(len(pts)), method="pointcloud",
-                   extras={"rejected": float((~inlier).sum())})
+                   extras={"rejected": float((~inlier).sum()), "range_m": float(np.median(d[inlier]))},
+                   samples=samples)
 
 
 def project_bbox_center(frame: Frame, detection: Detection) -> Point3D:

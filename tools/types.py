@@ -143,13 +143,17 @@ class Track:
 
 @dataclass(frozen=True, eq=False)
 class Point3D:
-    """An ENU position (m) with its 3 x 3 covariance (m^2), from `n_points` depth samples."""
+    """An ENU position (m) with its 3 x 3 covariance (m^2), from `n_points` depth samples.
+
+    `samples` (optional, N x 3 float32) is a thinned copy of the masked depth points the position was
+    computed from, outliers included, so that the world model can drop infeasible ones and re-centre."""
 
     xyz: np.ndarray
     cov: np.ndarray
     n_points: int = 1
     method: str = ""
     extras: dict[str, float] = field(default_factory=dict)
+    samples: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         xyz = np.asarray(self.xyz, dtype=np.float64).reshape(3)
@@ -160,6 +164,11 @@ class Point3D:
             raise ValueError("Point3D covariance must be symmetric positive semi-definite")
         object.__setattr__(self, "xyz", xyz)
         object.__setattr__(self, "cov", cov)
+        if self.samples is not None:
+            smp = np.asarray(self.samples, dtype=np.float32)
+            if smp.ndim != 2 or smp.shape[1] != 3:
+                raise ValueError(f"Point3D samples must be N x 3, got {smp.shape}")
+            object.__setattr__(self, "samples", smp)
 
     @property
     def x(self) -> float:

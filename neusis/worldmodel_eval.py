@@ -1,0 +1,261 @@
+"""`neusis worldmodel eval`: the world-model ablation (the paper's Table III) on recorded GRiD observation streams.
+
+Recording: for each evaluation seed and weather/light condition, a scripted lawnmower flight
+(start -> each AOI, lawnmower over it, at the mission altitude and 10 m/s, a frame every 0.5 s,
+until the time limit) through the built-in simulator; GRiD (the synthesizer's programs, default
+tool backends, process sandbox) turns each frame into observations, and the ground cells each
+frame sees are kept for the belief map. Streams are saved, so configurations are compared on the
+very same observations. Evaluation: each world-model mode replays every stream; online reports
+(all of them, updates included) and the offline report (best candidate per EOI) are scored with
+the 5 m rule. Counts are pooled over runs: F1 from the pooled precision and recall.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pickle
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from grid import FrameObservations, Grid
+from mission import EVALUATION_SEEDS, GeneratorRequest, atomic_write_text, generate_scenario
+from mission.io import atomic_write
+from mission.schema import Scenario
+from mission.scoring import score_reports
+from reasoner import Reasoner, Sandbox, SandboxConfig
+from sim import BuiltinSimulator, SimConfig
+from tools import Registry, ToolConfig
+from worldmodel import CoverageMap, Report, WorldKnowledge, WorldModel, WorldModelConfig
+
+from .perception_eval import DEFAULT_CONDITIONS, flight_poses, parse_seeds
+
+MODES = ("reasoning", "naive", "bayesian")
+LABELS = {"none": "no world model", "reasoning": "world reasoning only", "naive": "+ naive accumulation",
+          "bayesian": "+ Bayesian filtering"}
+STREAM_FORMAT = "neusis-stream/1"
+SPEED_MPS, FRAME_DT_S = 10.0, 0.5
+
+
+@dataclass
+class Stream:
+    """A recorded flight: the scenario, GRiD's output per frame and the ground cells each frame saw."""
+
+    scenario: Scenario
+    condition: str
+    frames: list[FrameObservations]
+    coverage: list[np.ndarray]
+    maps: Any
+    seconds: float
+
+    def save(self, path: Path) -> None:
+        atomic_write(path, lambda fh: pickle.dump({"format": STREAM_FORMAT, "stream": self}, fh,
+                                                  protocol=pickle.HIGHEST_PROTOCOL))
+
+    @classmethod
+    def load(cls, path: Path) -> "Stream":
+        with open(path, "rb") as fh:
+            data = pickle.load(fh)  # noqa: S301 - our own recordings
+        if not isinstance(data, dict) or data.get("format") != STREAM_FORMAT:
+            raise ValueError(f"{path}: not a {STREAM_FORMAT} recording")
+        return data["stream"]
+
+
+def record(seed: int, weather: str, time_of_day: str, frames: int | None = None,
+           tools: ToolConfig | None = None, log: TextIO | None = None) -> Stream:
+    """Fly the scripted lawnmower over one scenario and record GRiD's observations."""
+    t0 = time.perf_counter()
+    scenario = generate_scenario(GeneratorRequest(seed=seed, weather=weather, time_of_day=time_of_day))  # type: ignore[arg-type]
+    sim = BuiltinSimulator(SimConfig())
+    try:
+        sim.reset(scenario)
+        maps = sim.prior_maps()
+        poses = flight_poses(scenario, step_m=SPEED_MPS * FRAME_DT_S)
+        limit = int(scenario.mission.time_limit_s / FRAME_DT_S)
+        poses = poses[: min(limit, frames or limit)]
+        coverage = CoverageMap(scenario.world.size_m / 2)
+        out, cells = [], []
+        with Sandbox(tools or ToolConfig(), config=SandboxConfig()) as sb:
+            grid = Grid.for_descriptions([(e.id, e.description) for e in scenario.mission.eois],
+                                         Reasoner(Registry.discover()), sb)
+            for i, pose in enumerate(poses):
+                frame = sim.render(pose)
+                frame = type(frame)(**{**frame.__dict__, "index": i, "t": i * FRAME_DT_S})
+                out.append(grid.process(frame))
+                cells.append(coverage.cells_seen_in(frame))
+    finally:
+        sim.close()
+    s = Stream(scenario, f"{weather}/{time_of_day}", out, cells, maps, time.perf_counter() - t0)
+    if log:
+        n_obs = sum(len(f.observations) for f in out)
+        print(f"worldmodel eval: recorded seed {seed} {s.condition}: {len(out)} frames, {n_obs} observations "
+              f"[{s.seconds:.1f} s]", file=log, flush=True)
+    return s
+
+
+def replay(stream: Stream, config: WorldModelConfig) -> tuple[WorldModel, list[Report], list[Report]]:
+    """Run one world-model configuration over a stream: the model, its online and offline reports."""
+    wm = WorldModel(stream.scenario.mission, WorldKnowledge.from_scenario(stream.scenario, stream.maps), config)
+    for fo, cells in zip(stream.frames, stream.coverage):
+        wm.update(fo, cells)
+    return wm, list(wm.online), wm.offline_reports()
+
+
+def reports_json(online: Sequence[Report], offline: Sequence[Report], extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The report file format (`report.json`): online and offline reports with their evidence."""
+    def one(r: Report) -> dict[str, Any]:
+        return {"eoi_id": r.eoi_id, "object_id": r.object_id, "x": r.x, "y": r.y, "z": r.z, "t": r.t,
+                "probability": r.probability, "kind": r.kind, "evidence": r.evidence}
+
+    return {"format": "neusis-reports/1", **(extra or {}), "online": [one(r) for r in online],
+            "offline": [one(r) for r in offline]}
+
+
+def evaluate(streams: Sequence[Stream], modes: Sequence[str] = MODES, base: WorldModelConfig | None = None,
+             out: Path | None = None) -> dict[str, Any]:
+    """Score every mode on every stream; pooled and per-condition figures."""
+    base = base or WorldModelConfig()
+    pooled: dict[str, dict[str, dict[str, int]]] = {}
+    for mode in modes:
+        cfg = base.model_copy(update={"mode": mode})
+        for s in streams:
+            _, online, offline = replay(s, cfg)
+            on = score_reports(s.scenario, [r.to_eoi_report() for r in online])
+            off = score_reports(s.scenario, [r.to_eoi_report() for r in offline])
+            for key in ("all", s.condition):
+                c = pooled.setdefault(mode, {}).setdefault(key, {"eois": 0, "on_reports": 0, "on_correct": 0,
+                                                                 "found": 0, "off_reports": 0, "off_correct": 0,
+                                                                 "off_found": 0, "runs": 0})
+                c["eois"] += on.n_eois
+                c["on_reports"] += on.n_reports
+                c["on_correct"] += on.n_correct_reports
+                c["found"] += sum(on.found.values())
+                c["off_reports"] += off.n_reports
+                c["off_correct"] += off.n_correct_reports
+                c["off_found"] += sum(off.found.values())
+                c["runs"] += 1
+            if out is not None:
+                name = f"{s.scenario.world.seed}-{s.condition.replace('/', '-')}-{mode}.json"
+                atomic_write_text(out / "reports" / name, json.dumps(reports_json(online, offline, {
+                    "seed": s.scenario.world.seed, "condition": s.condition, "mode": mode}), indent=1) + "\n")
+    return {"pooled": pooled, "modes": list(modes), "conditions": sorted({s.condition for s in streams}),
+            "streams": len(streams)}
+
+
+def _f1(correct: int, reports: int, found: int, eois: int) -> float:
+    p = correct / reports if reports else 0.0
+    r = found / eois if eois else 0.0
+    return 2 * p * r / (p + r) if p + r else 0.0
+
+
+def format_table(res: dict[str, Any]) -> str:
+    """Table III: online F1, offline F1, success rate per mode (pooled over all streams), then by condition."""
+    lines = ["World model component        F1 online  F1 offline  Success   (reports online/offline)",
+             "---------------------------  ---------  ----------  -------"]
+    for mode in res["modes"]:
+        c = res["pooled"][mode]["all"]
+        lines.append(f"{LABELS[mode]:27}  {100 * _f1(c['on_correct'], c['on_reports'], c['found'], c['eois']):9.2f}  "
+                     f"{100 * _f1(c['off_correct'], c['off_reports'], c['off_found'], c['eois']):10.2f}  "
+                     f"{100 * c['found'] / max(c['eois'], 1):7.2f}   ({c['on_reports']}/{c['off_reports']})")
+    lines.append("")
+    lines.append("by condition (F1 online / F1 offline / success, %)")
+    head = "condition".ljust(12) + "".join(f"{LABELS[m][:24]:>26}" for m in res["modes"])
+    lines.append(head)
+    for cond in res["conditions"]:
+        row = cond.ljust(12)
+        for m in res["modes"]:
+            c = res["pooled"][m][cond]
+            row += (f"{100 * _f1(c['on_correct'], c['on_reports'], c['found'], c['eois']):8.1f} /"
+                    f"{100 * _f1(c['off_correct'], c['off_reports'], c['off_found'], c['eois']):6.1f} /"
+                    f"{100 * c['found'] / max(c['eois'], 1):6.1f}").rjust(26)
+        lines.append(row)
+    lines.append(f"({res['streams']} recorded flights; success = EOIs with a correct online report; F1 from "
+                 f"pooled counts)")
+    return "\n".join(lines) + "\n"
+
+
+def add_worldmodel_parser(sub: argparse._SubParsersAction) -> None:
+    """Add `worldmodel eval`."""
+    wm = sub.add_parser("worldmodel", help="world-model evaluation on recorded GRiD observation streams")
+    wsub = wm.add_subparsers(dest="action", required=True, metavar="ACTION")
+    p = wsub.add_parser("eval", help="Table III: world reasoning only / naive accumulation / Bayesian filtering",
+                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("50000..50003"),
+                   help="evaluation seeds, A..B or a,b,c (default 50000..50003)")
+    p.add_argument("--conditions", default=",".join(f"{w}/{t}" for w, t in DEFAULT_CONDITIONS),
+                   help="WEATHER/TIME list (default all six)")
+    p.add_argument("--frames", type=int, default=None, help="cap on frames per flight (default: the time limit)")
+    p.add_argument("--out", type=Path, default=Path("runs/worldmodel-eval"),
+                   help="folder for streams/, reports/ and results (default runs/worldmodel-eval)")
+    p.add_argument("--rerecord", action="store_true", help="record the streams again even if saved ones exist")
+    p.set_defaults(func=cmd_eval)
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    bad = [s for s in args.seeds if s not in EVALUATION_SEEDS]
+    if bad:
+        print(f"neusis: error: seed(s) {bad} are not evaluation seeds ({EVALUATION_SEEDS.start}-"
+              f"{EVALUATION_SEEDS.stop - 1})", file=sys.stderr)
+        return 2
+    conds = []
+    for item in args.conditions.split(","):
+        w, _, t = item.strip().partition("/")
+        if not t:
+            print(f"neusis: error: --conditions: {item!r} is not WEATHER/TIME", file=sys.stderr)
+            return 2
+        conds.append((w, t))
+    t0 = time.perf_counter()
+    streams = []
+    for seed in args.seeds:
+        for w, t in conds:
+            path = args.out / "streams" / f"{seed}-{w}-{t}{'' if args.frames is None else f'-{args.frames}f'}.pkl"
+            if path.is_file() and not args.rerecord:
+                streams.append(Stream.load(path))
+                continue
+            s = record(seed, w, t, args.frames, log=sys.stderr)
+            s.save(path)
+            streams.append(s)
+    res = evaluate(streams, out=args.out)
+    table = format_table(res)
+    sys.stdout.write(table)
+    atomic_write_text(args.out / "results.txt", table)
+    atomic_write_text(args.out / "results.json", json.dumps(res, indent=1) + "\n")
+    print(f"wrote {args.out / 'results.txt'}, results.json, reports/ [{time.perf_counter() - t0:.0f} s]")
+    return 0
+
+
+def cmd_explain(args: argparse.Namespace) -> int:
+    """`neusis explain PATH`: print why each report in a report file (or run directory) was made."""
+    path = Path(args.path)
+    if path.is_dir():
+        path = path / "report.json"
+    try:
+        data = json.loads(path.read_text())
+        if data.get("format") != "neusis-reports/1":
+            raise ValueError("not a neusis-reports/1 file")
+    except (OSError, ValueError) as exc:
+        print(f"neusis: error: {path}: {exc}", file=sys.stderr)
+        return 2
+    for section in ("online", "offline"):
+        items = data.get(section, [])
+        print(f"== {section} reports ({len(items)})")
+        for r in items:
+            if args.eoi and r["eoi_id"] != args.eoi:
+                continue
+            rep = Report(r["eoi_id"], r["object_id"], r["x"], r["y"], r["z"], r["t"], r["probability"], r["kind"],
+                         r.get("evidence", {}))
+            print(rep.explain())
+    return 0
+
+
+def add_explain_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("explain", help="why each EOI report was made (frames, observations, filter, probabilities)")
+    p.add_argument("path", help="a run directory (its report.json) or a report file")
+    p.add_argument("--eoi", help="only this EOI")
+    p.set_defaults(func=cmd_explain)

@@ -1,0 +1,112 @@
+"""The belief map P(EOI in AOI) for the planner, and the observed-area map behind its negative evidence.
+
+Model: an EOI is in AOI a with the mission's prior (the rest, 1 - sum of priors, is "elsewhere"),
+uniformly inside it. The camera has looked well at a fraction f_a of a (ground seen within
+`max_range_m`); a look finds the EOI there with probability p_d. The best candidate inside a matches
+the EOI with probability M_a, and a false match has probability eps. Then
+
+    L_a = (1 - p_d f_a) (1 - M_a) + (p_d / eps) M_a,      b_a = prior_a L_a / (sum_a' prior_a' L_a' + rest)
+
+so a covered AOI without a match loses belief, and one with a good match gains it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+from shapely import contains_xy
+
+from mission.frame import Frame
+from tools.projection import backproject
+
+from .knowledge import WorldKnowledge
+
+
+@dataclass
+class CoverageMap:
+    """Which ground cells (`cell_m` square) the camera has seen within `max_range_m`."""
+
+    half_size_m: float
+    cell_m: float = 2.0
+    max_range_m: float = 60.0
+    stride_px: int = 6
+    seen: np.ndarray = field(default=None)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        n = int(np.ceil(2 * self.half_size_m / self.cell_m))
+        if self.seen is None:
+            self.seen = np.zeros((n, n), dtype=bool)
+
+    def cells_seen_in(self, frame: Frame) -> np.ndarray:
+        """(iy, ix) of the ground cells a frame sees well (pixel grid subsampled), as an N x 2 array."""
+        h, w = frame.depth.shape
+        v, u = np.mgrid[self.stride_px // 2:h:self.stride_px, self.stride_px // 2:w:self.stride_px]
+        u, v = u.ravel(), v.ravel()
+        d = frame.depth[v, u].astype(np.float64)
+        ok = np.isfinite(d) & (d > 0)
+        pts = backproject(frame, u[ok], v[ok], d[ok])
+        rng = np.linalg.norm(pts - frame.camera.position, axis=1)
+        pts = pts[(rng <= self.max_range_m) & (pts[:, 2] < 2.5)]
+        ix = np.floor((pts[:, 0] + self.half_size_m) / self.cell_m).astype(np.int64)
+        iy = np.floor((pts[:, 1] + self.half_size_m) / self.cell_m).astype(np.int64)
+        n = self.seen.shape[0]
+        keep = (ix >= 0) & (ix < n) & (iy >= 0) & (iy < n)
+        return np.unique(np.stack([iy[keep], ix[keep]], axis=1), axis=0)
+
+    def mark(self, cells: np.ndarray) -> None:
+        if len(cells):
+            self.seen[cells[:, 0], cells[:, 1]] = True
+
+    def update(self, frame: Frame) -> np.ndarray:
+        """Mark what the frame sees; returns the cells (for recording)."""
+        cells = self.cells_seen_in(frame)
+        self.mark(cells)
+        return cells
+
+    def centres(self) -> tuple[np.ndarray, np.ndarray]:
+        n = self.seen.shape[0]
+        c = -self.half_size_m + (np.arange(n) + 0.5) * self.cell_m
+        return np.meshgrid(c, c)  # x, y of every cell
+
+
+@dataclass
+class BeliefMap:
+    """P(EOI in AOI) per EOI and AOI, from priors, coverage and candidates (see the module docstring)."""
+
+    world: WorldKnowledge
+    coverage: CoverageMap
+    p_detect: float = 0.8
+    false_match: float = 0.05
+    _masks: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        xs, ys = self.coverage.centres()
+        for a in self.world.aois:
+            self._masks[a.id] = contains_xy(a.polygon, xs, ys)
+
+    def covered_fraction(self) -> dict[str, float]:
+        """f_a: the part of each AOI's cells seen well."""
+        out = {}
+        for a in self.world.aois:
+            m = self._masks[a.id]
+            out[a.id] = float(self.coverage.seen[m].mean()) if m.any() else 0.0
+        return out
+
+    def beliefs(self, best_match: Mapping[str, Mapping[str, float]]) -> dict[str, dict[str, float]]:
+        """eoi -> aoi -> P(EOI in AOI); `best_match[eoi][aoi]` is M_a (missing: 0)."""
+        f = self.covered_fraction()
+        eois = sorted({e for a in self.world.aois for e in a.priors})
+        out: dict[str, dict[str, float]] = {}
+        for e in eois:
+            prior = {a.id: a.priors.get(e, 0.0) for a in self.world.aois}
+            rest = max(0.0, 1.0 - sum(prior.values()))
+            weights = {}
+            for a in self.world.aois:
+                m = float(best_match.get(e, {}).get(a.id, 0.0))
+                lik = (1 - self.p_detect * f[a.id]) * (1 - m) + (self.p_detect / self.false_match) * m
+                weights[a.id] = prior[a.id] * lik
+            z = sum(weights.values()) + rest
+            out[e] = {a: (w / z if z > 0 else 0.0) for a, w in weights.items()}
+        return out

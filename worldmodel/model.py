@@ -1,0 +1,293 @@
+"""The world model: observations in, a persistent set of objects, EOI reports and a belief map out.
+
+Modes (the rows of the paper's Table III, plus "none" for the no-world-model baseline):
+  none       GRiD's observations as they come: no rules, no accumulation;
+  reasoning  world-reasoning rules on each observation, no accumulation;
+  naive      rules, then association and accumulation by the mean (position, scores);
+  bayesian   rules, then a Kalman filter per object, gated association (track ids, then
+             Mahalanobis distance) and Bayesian attribute updates through a confusion model.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+from shapely.geometry import Point
+
+from grid.observations import FrameObservations, Observation
+from mission.descriptions import Description, parse_description
+from mission.schema import Mission
+from mission.vocabulary import CAR_COLORS, CAR_TYPES
+
+from .attributes import AttributeBelief, ConfusionModel, MeanScores, default_colour_model, default_type_model
+from .belief import BeliefMap, CoverageMap
+from .kalman import GATE_CHI2_3D_99, PositionFilter
+from .knowledge import WorldKnowledge
+from .reasoning import DEFAULT_RULES, apply_rules
+from .reports import Report
+
+Mode = Literal["none", "reasoning", "naive", "bayesian"]
+
+
+class WorldModelConfig(BaseModel):
+    """How observations are judged, accumulated and reported."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    mode: Mode = "bayesian"
+    report_threshold: float = Field(0.7, gt=0, le=1, description="P(match) that makes an online report")
+    min_observations: int = Field(2, ge=1, description="observations an object needs before it is reported "
+                                                      "(accumulating modes)")
+    update_margin: float = Field(0.05, ge=0, description="a new candidate must beat the reported one by this")
+    moved_m: float = Field(2.0, gt=0, description="a reported object that moved this far is reported again")
+    gate_chi2: float = Field(GATE_CHI2_3D_99, gt=0, description="Mahalanobis gate (d^2, 3 dof)")
+    naive_gate_m: float = Field(3.0, gt=0, description="association radius of the naive mode")
+    process_noise: float = Field(0.01, ge=0, description="random-walk noise of a car's position (m^2/s)")
+    colour_accuracy: float = Field(0.9, gt=0, lt=1)
+    type_accuracy: float = Field(0.9, gt=0, lt=1)
+    p_detect: float = Field(0.8, gt=0, le=1, description="belief map: P(a look at the EOI finds it)")
+    false_match: float = Field(0.05, gt=0, le=1, description="belief map: P(a false candidate matches)")
+
+
+@dataclass
+class WorldObject:
+    """One car the world model believes in, and what supports it."""
+
+    id: int
+    position: np.ndarray
+    covariance: np.ndarray
+    colors: AttributeBelief | MeanScores
+    types: AttributeBelief | MeanScores
+    filter: PositionFilter | None = None
+    points: list[np.ndarray] = field(default_factory=list)
+    frames: list[int] = field(default_factory=list)
+    track_ids: set[int] = field(default_factory=set)
+    first_t: float = 0.0
+    last_t: float = 0.0
+    rules: list[str] = field(default_factory=list)
+
+    @property
+    def n(self) -> int:
+        return len(self.frames)
+
+    def sd_m(self) -> float:
+        return float(math.sqrt(max(np.linalg.eigvalsh(self.covariance[:2, :2]).max(), 0.0)))
+
+
+def _phi(x: float) -> float:
+    return 0.5 * (1.0 + math.erf(x / math.sqrt(2.0)))
+
+
+class WorldModel:
+    """Objects, reports and beliefs of one mission (see the module docstring for the modes)."""
+
+    def __init__(self, mission: Mission, knowledge: WorldKnowledge, config: WorldModelConfig | None = None,
+                 colour_model: ConfusionModel | None = None, type_model: ConfusionModel | None = None) -> None:
+        self.config = c = config or WorldModelConfig()
+        self.knowledge = knowledge
+        self.descriptions: dict[str, Description] = {e.id: parse_description(e.description) for e in mission.eois}
+        self.colour_model = colour_model or default_colour_model(c.colour_accuracy)
+        self.type_model = type_model or default_type_model(c.type_accuracy)
+        self.objects: dict[int, WorldObject] = {}
+        self._by_track: dict[int, int] = {}
+        self._next_id = 1
+        self.coverage = CoverageMap(knowledge.half_size_m)
+        self.belief = BeliefMap(knowledge, self.coverage, c.p_detect, c.false_match)
+        self.online: list[Report] = []
+        self._reported: dict[str, Report] = {}
+        self.trace: list[dict[str, Any]] = []
+        self.t = 0.0
+
+    # ------------------------------------------------------------------------------- updates
+    @property
+    def accumulating(self) -> bool:
+        return self.config.mode in ("naive", "bayesian")
+
+    def update(self, frame_obs: FrameObservations, coverage_cells: np.ndarray | None = None) -> list[Report]:
+        """Take one frame's observations (and the ground cells it saw); the online reports it caused."""
+        self.t = max(self.t, frame_obs.t)
+        if coverage_cells is not None:
+            self.coverage.mark(coverage_cells)
+        if not self.accumulating:  # no accumulation: only this frame's observations count
+            self.objects = {}
+        used: set[int] = set()
+        for obs in sorted(frame_obs.observations, key=lambda o: -o.detection.score):
+            point = obs.point
+            rules: list[str] = []
+            if self.config.mode != "none":
+                refined, results = apply_rules(point, self.knowledge, DEFAULT_RULES)
+                rules = [f"{r.rule}: {r.action}{' (' + r.reason + ')' if r.reason and r.action != 'keep' else ''}"
+                         for r in results if r.action != "keep"]
+                self.trace.append({"frame": obs.frame_index, "box": [round(v, 1) for v in obs.detection.box],
+                                   "rules": [(r.rule, r.action, r.reason) for r in results]})
+                if refined is None:
+                    continue
+                point = refined
+            target = self._associate(obs, point.xyz, point.cov, used) if self.accumulating else None
+            if target is None:
+                target = self._new_object(obs, point.xyz, point.cov)
+            else:
+                self._accumulate(target, obs, point.xyz, point.cov)
+            target.rules.extend(rules)
+            used.add(target.id)
+        return self._report_online()
+
+    def _new_object(self, obs: Observation, z: np.ndarray, R: np.ndarray) -> WorldObject:
+        bayes = self.config.mode == "bayesian"
+        colors = AttributeBelief(self.colour_model) if bayes else MeanScores(CAR_COLORS)
+        types = AttributeBelief(self.type_model) if bayes else MeanScores(CAR_TYPES)
+        obj = WorldObject(self._next_id, np.array(z, dtype=np.float64), np.array(R, dtype=np.float64), colors, types,
+                          PositionFilter.start(z, R, obs.t, self.config.process_noise) if bayes else None,
+                          [np.array(z)], [], set(), obs.t, obs.t)
+        self._next_id += 1
+        self.objects[obj.id] = obj
+        self._observe_attributes(obj, obs)
+        return obj
+
+    def _observe_attributes(self, obj: WorldObject, obs: Observation) -> None:
+        if obs.colors is not None:
+            obj.colors.update(obs.colors.probs)
+        if obs.types is not None:
+            obj.types.update(obs.types.probs)
+        obj.frames.append(obs.frame_index)
+        obj.last_t = obs.t
+        if obs.track_id is not None:
+            obj.track_ids.add(obs.track_id)
+            self._by_track[obs.track_id] = obj.id
+
+    def _gate(self, obj: WorldObject, z: np.ndarray, R: np.ndarray, t: float) -> float | None:
+        """Distance measure of a measurement from an object, None when outside the gate."""
+        if self.config.mode == "bayesian":
+            assert obj.filter is not None
+            obj.filter.predict(t)
+            d2 = obj.filter.mahalanobis2(z, R)
+            return d2 if d2 <= self.config.gate_chi2 else None
+        d = float(np.linalg.norm(obj.position[:2] - z[:2]))
+        return d if d <= self.config.naive_gate_m else None
+
+    def _associate(self, obs: Observation, z: np.ndarray, R: np.ndarray, used: set[int]) -> WorldObject | None:
+        if obs.track_id is not None and obs.track_id in self._by_track:
+            obj = self.objects.get(self._by_track[obs.track_id])
+            if obj is not None and obj.id not in used and self._gate(obj, z, R, obs.t) is not None:
+                return obj
+        best, best_d = None, math.inf
+        for obj in self.objects.values():
+            if obj.id in used:
+                continue
+            if float(np.linalg.norm(obj.position[:2] - z[:2])) > 25.0:  # cheap pre-filter
+                continue
+            d = self._gate(obj, z, R, obs.t)
+            if d is not None and d < best_d:
+                best, best_d = obj, d
+        return best
+
+    def _accumulate(self, obj: WorldObject, obs: Observation, z: np.ndarray, R: np.ndarray) -> None:
+        if obj.filter is not None:
+            obj.filter.update(z, R)
+            obj.position, obj.covariance = obj.filter.x.copy(), obj.filter.P.copy()
+        else:
+            obj.points.append(np.array(z))
+            pts = np.array(obj.points)
+            obj.position = pts.mean(axis=0)
+            obj.covariance = R / len(pts)
+        self._observe_attributes(obj, obs)
+
+    # ------------------------------------------------------------------------------- matching
+    def match(self, obj: WorldObject, eoi_id: str) -> tuple[float, dict[str, Any]]:
+        """P(object matches EOI) = P(attributes satisfy the formula) x P(inside an AOI the EOI may be in)."""
+        d = self.descriptions[eoi_id]
+        p_attr = d.match_probability(obj.colors.probs, obj.types.probs)
+        allowed = self.knowledge.aois_for(eoi_id)
+        p_in = 1.0
+        if allowed:
+            sd = max(obj.sd_m(), 0.5)
+            pt = Point(float(obj.position[0]), float(obj.position[1]))
+            p_in = max(_phi((1 if a.polygon.covers(pt) else -1) * a.polygon.exterior.distance(pt) / sd) for a in allowed)
+        return p_attr * p_in, {"p_attributes": p_attr, "p_inside": p_in, "formula": d.formula_text}
+
+    def _evidence(self, obj: WorldObject, terms: dict[str, Any]) -> dict[str, Any]:
+        return {**terms, "colors": obj.colors.probs, "types": obj.types.probs, "frames": list(obj.frames),
+                "n_observations": obj.n, "track_ids": sorted(obj.track_ids), "position_sd_m": obj.sd_m(),
+                "covariance": obj.covariance.round(4).tolist(), "rules": sorted(set(obj.rules)),
+                "mode": self.config.mode}
+
+    def _report(self, eoi: str, obj: WorldObject, p: float, terms: dict[str, Any], kind: str) -> Report:
+        x, y, z = (float(v) for v in obj.position)
+        return Report(eoi, obj.id, x, y, z, self.t, p, kind, self._evidence(obj, terms))
+
+    def _report_online(self) -> list[Report]:
+        out = []
+        need = self.config.min_observations if self.accumulating else 1
+        for eoi in self.descriptions:
+            best, best_p, best_terms = None, -1.0, {}
+            for obj in self.objects.values():
+                if obj.n < need:
+                    continue
+                p, terms = self.match(obj, eoi)
+                if p > best_p:
+                    best, best_p, best_terms = obj, p, terms
+            if best is None or best_p < self.config.report_threshold:
+                continue
+            current = self._reported.get(eoi)
+            if current is None:
+                kind = "online"
+            else:
+                cur_obj = self.objects.get(current.object_id)
+                cur_p = self.match(cur_obj, eoi)[0] if cur_obj is not None else current.probability
+                moved = cur_obj is not None and best.id == cur_obj.id and math.dist(
+                    (current.x, current.y), (float(best.position[0]), float(best.position[1]))) > self.config.moved_m
+                if not (moved or (best.id != current.object_id and best_p > cur_p + self.config.update_margin)):
+                    continue
+                kind = "update"
+            r = self._report(eoi, best, best_p, best_terms, kind)
+            self._reported[eoi] = r
+            self.online.append(r)
+            out.append(r)
+        return out
+
+    def offline_reports(self) -> list[Report]:
+        """The best candidate for each EOI at the end of the mission (none for an EOI with no candidate)."""
+        out = []
+        pool: Sequence[WorldObject] = list(self.objects.values())
+        if not self.accumulating:  # no accumulation: the best single observation ever reported, or none
+            return [Report(r.eoi_id, r.object_id, r.x, r.y, r.z, self.t, r.probability, "offline", r.evidence)
+                    for r in self._best_online().values()]
+        for eoi in self.descriptions:
+            scored = [(self.match(o, eoi), o) for o in pool]
+            if not scored:
+                continue
+            (p, terms), obj = max(scored, key=lambda s: s[0][0])
+            if p <= 0:
+                continue
+            out.append(self._report(eoi, obj, p, terms, "offline"))
+        return out
+
+    def _best_online(self) -> dict[str, Report]:
+        best: dict[str, Report] = {}
+        for r in self.online:
+            if r.eoi_id not in best or r.probability > best[r.eoi_id].probability:
+                best[r.eoi_id] = r
+        return best
+
+    # ----------------------------------------------------------------------------- for the planner
+    def best_matches_by_aoi(self) -> dict[str, dict[str, float]]:
+        """eoi -> aoi -> the best P(match) among the objects inside that AOI."""
+        out: dict[str, dict[str, float]] = {e: {} for e in self.descriptions}
+        for obj in self.objects.values():
+            pt = Point(float(obj.position[0]), float(obj.position[1]))
+            for a in self.knowledge.aois:
+                if not a.polygon.covers(pt):
+                    continue
+                for e in self.descriptions:
+                    p = self.match(obj, e)[0]
+                    out[e][a.id] = max(out[e].get(a.id, 0.0), p)
+        return out
+
+    def belief_map(self) -> dict[str, dict[str, float]]:
+        """P(EOI in AOI) per EOI and AOI (see worldmodel.belief)."""
+        return self.belief.beliefs(self.best_matches_by_aoi())

@@ -1,0 +1,50 @@
+"""EOI reports: online when an object's match probability passes a threshold, offline at the end; each explains itself."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from mission.scoring import EOIReport
+
+
+@dataclass(frozen=True)
+class Report:
+    """A claim that an EOI is at a place, with the evidence behind it."""
+
+    eoi_id: str
+    object_id: int
+    x: float
+    y: float
+    z: float
+    t: float
+    probability: float
+    kind: str  # "online" | "update" | "offline"
+    evidence: dict[str, Any] = field(default_factory=dict)
+
+    def to_eoi_report(self) -> EOIReport:
+        return EOIReport(self.eoi_id, self.x, self.y, self.z, self.t)
+
+    def explain(self) -> str:
+        """A few lines a person can read: which object, which frames, which probability terms."""
+        e = self.evidence
+        lines = [f"{self.kind} report for {self.eoi_id} at t={self.t:.1f} s: object {self.object_id} at "
+                 f"({self.x:.1f}, {self.y:.1f}, {self.z:.1f}), P(match) = {self.probability:.3f}"]
+        if "p_attributes" in e:
+            lines.append(f"  P(attributes satisfy '{e.get('formula', '')}') = {e['p_attributes']:.3f} x "
+                         f"P(inside an allowed AOI) = {e.get('p_inside', 1.0):.3f}")
+        if "colors" in e:
+            lines.append("  colour belief: " + ", ".join(f"{k} {v:.2f}" for k, v in
+                                                       sorted(e["colors"].items(), key=lambda kv: -kv[1])[:3]))
+        if "types" in e:
+            lines.append("  type belief: " + ", ".join(f"{k} {v:.2f}" for k, v in sorted(e["types"].items(),
+                                                                                        key=lambda kv: -kv[1])))
+        if "position_sd_m" in e:
+            lines.append(f"  position sd {e['position_sd_m']:.2f} m from {e.get('n_observations', 0)} observation(s)")
+        if "frames" in e:
+            lines.append(f"  frames: {', '.join(map(str, e['frames'][:20]))}{' ...' if len(e['frames']) > 20 else ''}")
+        if "track_ids" in e and e["track_ids"]:
+            lines.append(f"  track ids: {', '.join(map(str, e['track_ids']))}")
+        if e.get("rules"):
+            lines.append(f"  world reasoning: {e['rules']}")
+        return "\n".join(lines)
