@@ -11,9 +11,11 @@ README, "The sandbox", says what this guarantees and what not.
 
 from __future__ import annotations
 
+import __future__
 import dataclasses
 import gc
 import os
+import pickle
 import resource
 import secrets
 import signal
@@ -99,9 +101,11 @@ class _State:
     in_tool: int = 0
     expired: bool = False
     memo: dict[Any, Any] = field(default_factory=dict)
-    tracked: Any = None
+    tracked: dict[str, Any] = field(default_factory=dict)
     prints: list[str] = field(default_factory=list)
     calls: list[ToolCall] | None = None
+    full_frame: Any = None
+    program_frame: Any = None
 
 
 def _key(value: Any) -> Any:
@@ -110,6 +114,27 @@ def _key(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return tuple(_key(v) for v in value)
     return ("id", id(value))
+
+
+#: Tools that keep state across frames: each program gets its own instance (its own tracker).
+STATEFUL_TOOLS = ("track",)
+
+
+def _fresh_container(value: Any) -> Any:
+    """A tool result as a program receives it: lists are copied, so one program cannot change another's."""
+    return list(value) if isinstance(value, list) else value
+
+
+def _message(exc: BaseException) -> str:
+    """A bounded description of an exception (its str could be huge or slow)."""
+    import reprlib
+
+    r = reprlib.Repr()
+    r.maxstring, r.maxother, r.maxlist, r.maxtuple, r.maxdict, r.maxlevel = 300, 200, 6, 6, 6, 3
+    args = exc.args
+    if len(args) == 1 and isinstance(args[0], str):
+        return args[0][:500]
+    return ", ".join(r.repr(a) for a in args[:3])[:500]
 
 
 def _safe_builtins(state: _State, max_lines: int) -> dict[str, Any]:
@@ -130,30 +155,35 @@ def _safe_builtins(state: _State, max_lines: int) -> dict[str, Any]:
 class Executor:
     """Compiles programs into restricted globals and runs them on frames (the part a worker holds)."""
 
-    def __init__(self, tools: dict[str, Callable[..., Any]], config: SandboxConfig, reset: Callable[[], None] | None = None) -> None:
+    def __init__(self, tools: dict[str, Callable[..., Any]], config: SandboxConfig, reset: Callable[[], None] | None = None,
+                 fresh: Callable[[str], Callable[..., Any]] | None = None) -> None:
         self.config = config
         self.state = _State()
         self._reset = reset
+        self._fresh = fresh
         self._tools = {name: self._wrap(name, impl) for name, impl in tools.items()}
-        self._doubles = {name: self._wrap(name, impl) for name, impl in {**tools, **contract_doubles()}.items()}
+        self._doubles = {name: self._wrap(name, impl, "trial") for name, impl in {**tools, **contract_doubles()}.items()}
+        self._own: dict[str, dict[str, Callable[..., Any]]] = {}  # program key -> its own stateful tools
         self.programs: dict[str, FunctionType] = {}
         self._timer_ok = threading.current_thread() is threading.main_thread()
         if self._timer_ok:
             signal.signal(signal.SIGALRM, self._on_alarm)
 
     # ----------------------------------------------------------------------------------- tools
-    def _wrap(self, name: str, impl: Callable[..., Any]) -> Callable[..., Any]:
+    def _wrap(self, name: str, impl: Callable[..., Any], scope: str = "") -> Callable[..., Any]:
         state = self.state
-        stateful = name == "track"
+        stateful = name in STATEFUL_TOOLS
 
         def call(*args: Any, **kwargs: Any) -> Any:
-            key = (name, _key(args), _key(tuple(sorted(kwargs.items()))))
+            if args and args[0] is state.program_frame and state.full_frame is not None:
+                args = (state.full_frame, *args[1:])  # tools see the whole frame, programs not its ground truth
+            key = (name, scope, _key(args), _key(tuple(sorted(kwargs.items()))))
             hit = state.memo.get(key)
             if hit is not None:
                 if state.calls is not None:
                     state.calls.append(ToolCall(name, args, hit[0], 0.0, True))
-                return hit[0]
-            if stateful and state.tracked is not None:
+                return _fresh_container(hit[0])
+            if stateful and scope in state.tracked:
                 raise ToolError(f"{name} was already called in this frame with other detections; call it once per frame")
             state.in_tool += 1
             t0 = time.perf_counter()
@@ -169,8 +199,8 @@ class Executor:
             if state.calls is not None:
                 state.calls.append(ToolCall(name, args + tuple(kwargs.values()), out, time.perf_counter() - t0, False))
             if stateful:
-                state.tracked = key
-            return out
+                state.tracked[scope] = key
+            return _fresh_container(out)
 
         call.__name__ = name
         call.__qualname__ = name
@@ -192,18 +222,33 @@ class Executor:
                   "ScoredLabels": ScoredLabels, "Track": Track, "ToolError": ToolError})
         return g
 
+    def _tools_for(self, key: str) -> dict[str, Callable[..., Any]]:
+        """The tools a program sees: the shared ones, with its own instance of each stateful tool."""
+        tools = dict(self._tools)
+        if self._fresh is not None:
+            own = self._own.setdefault(key, {})
+            for name in STATEFUL_TOOLS:
+                if name in tools:
+                    own.setdefault(name, self._fresh(name))
+                    tools[name] = self._wrap(name, own[name], key)
+        return tools
+
     def compile(self, key: str, program: Program, doubles: bool = False) -> FunctionType | ProgramError:
         """Validate and define a program; its entry function, or the error."""
-        tools = self._doubles if doubles else self._tools
+        tools = self._doubles if doubles else self._tools_for(key)
         checked = validate_program(program.code, tools, program.entry)
         if isinstance(checked, ProgramError):
             return checked
         g = self._globals(tools)
         try:
-            code = compile(checked.tree, f"<program {key}>", "exec")
+            # annotations stay strings (never evaluated); nothing is inherited from this module
+            code = compile(checked.tree, f"<program {key}>", "exec", flags=__future__.annotations.compiler_flag,
+                           dont_inherit=True)
             result = self._timed(lambda: exec(code, g), key)  # the top level only defines functions and constants
         except SyntaxError as exc:
             return ProgramError("syntax", "SyntaxError", exc.msg or "invalid syntax", exc.lineno)
+        except (RecursionError, MemoryError, ValueError) as exc:
+            return ProgramError("syntax", type(exc).__name__, "the program cannot be compiled (too deeply nested?)")
         if isinstance(result, ProgramError):
             return result
         func = g.get(program.entry)
@@ -242,9 +287,9 @@ class Executor:
         except RecursionError:
             return ProgramError("runtime", "RecursionError", "maximum recursion depth exceeded", _line(key))
         except ToolError as exc:
-            return ProgramError("tool", "ToolError", str(exc), _line(key))
+            return ProgramError("tool", "ToolError", _message(exc), _line(key))
         except Exception as exc:  # noqa: BLE001 - every program failure becomes a structured error
-            return ProgramError("runtime", type(exc).__name__, str(exc)[:500], _line(key))
+            return ProgramError("runtime", type(exc).__name__, _message(exc), _line(key))
         finally:
             state.in_tool = 0
 
@@ -271,34 +316,45 @@ class Executor:
                               seconds=seconds, prints=prints, calls=calls)
         return ExecResult(tuple(value), None, seconds, prints, calls)
 
-    def begin_frame(self) -> None:
-        """Forget the previous frame's tool results."""
+    def begin_frame(self, frame: Frame | None = None) -> None:
+        """Forget the previous frame's tool results; programs get `frame` without its ground truth (seg)."""
         self.state.memo = {}
-        self.state.tracked = None
+        self.state.tracked = {}
+        self.state.full_frame = frame
+        self.state.program_frame = dataclasses.replace(frame, seg=None) if frame is not None else None
 
     def run(self, key: str, frame: Frame, query: EOIQuery) -> ExecResult:
         """Run a loaded program on a frame (tool results shared with the frame's other runs)."""
         func = self.programs.get(key)
         if func is None:
             raise KeyError(f"no program loaded under {key!r}")
-        return self._run(func, key, frame, query)
+        if frame is not self.state.full_frame:
+            self.begin_frame(frame)
+        return self._run(func, key, self.state.program_frame, query)
 
     def trial(self, program: Program, query: EOIQuery) -> ExecResult:
         """Compile and run a program once against the contract doubles on a synthetic frame."""
         func = self.compile("trial", program, doubles=True)
         if isinstance(func, ProgramError):
             return ExecResult(error=func)
-        saved = (self.state.memo, self.state.tracked)
+        st = self.state
+        saved = (st.memo, st.tracked, st.full_frame, st.program_frame)
         self.begin_frame()
         try:
             return self._run(func, "trial", trial_frame(), query)
         finally:
-            self.state.memo, self.state.tracked = saved
+            st.memo, st.tracked, st.full_frame, st.program_frame = saved
 
     def reset(self) -> None:
+        """Forget per-mission tool state: the shared tools' and every program's own (trackers)."""
         self.begin_frame()
         if self._reset is not None:
             self._reset()
+        for own in self._own.values():
+            for impl in own.values():
+                r = getattr(impl, "reset", None)
+                if callable(r):
+                    r()
 
 
 def _line(key: str) -> int | None:
@@ -326,7 +382,17 @@ def _vm_size_bytes() -> int:
 
 def _make_executor(tools: ToolConfig, resources: ToolResources, config: SandboxConfig) -> Executor:
     kit = Toolkit(tools, resources, Registry.discover(extra=tools.modules))
-    return Executor(kit.namespace(), config, kit.reset)
+    return Executor(kit.namespace(), config, kit.reset, kit.fresh)
+
+
+def _send_result(conn: Connection, head: tuple[Any, ...], res: ExecResult) -> None:
+    """Send a result; one that cannot be pickled (a program put odd objects in it) becomes an error."""
+    try:
+        conn.send((*head, res))
+    except (TypeError, AttributeError, ValueError, RecursionError, pickle.PicklingError) as exc:
+        conn.send((*head, ExecResult(error=ProgramError("return_type", type(exc).__name__,
+                                                        f"the program's result cannot be sent back: {_message(exc)}"),
+                                     seconds=res.seconds, prints=res.prints)))
 
 
 def worker_main(conn: Connection) -> None:
@@ -358,7 +424,13 @@ def worker_main(conn: Connection) -> None:
         if op == "stop":
             return
         if op == "load":
-            conn.send(("loaded", {k: ex.load(k, p) for k, p in msg[1].items()}))
+            loaded = {}
+            for k, p in msg[1].items():
+                try:
+                    loaded[k] = ex.load(k, p)
+                except Exception as exc:  # noqa: BLE001 - a program must never take the worker down
+                    loaded[k] = ProgramError("crash", type(exc).__name__, _message(exc))
+            conn.send(("loaded", loaded))
         elif op == "frame":
             _, sent, jobs = msg
             if sent is None:  # more jobs on the last frame: its tool results are reused
@@ -367,13 +439,21 @@ def worker_main(conn: Connection) -> None:
                 if reader is None:
                     reader = FrameReader(frames_path)
                 frame = reader.read(sent)
-                ex.begin_frame()
+                ex.begin_frame(frame)
                 last = frame
             for i, (key, query) in enumerate(jobs):
-                conn.send(("result", i, ex.run(key, frame, query)))
+                try:
+                    res = ex.run(key, frame, query)
+                except Exception as exc:  # noqa: BLE001
+                    res = ExecResult(error=ProgramError("crash", type(exc).__name__, _message(exc)))
+                _send_result(conn, ("result", i), res)
             conn.send(("done", None))
         elif op == "trial":
-            conn.send(("trial", ex.trial(msg[1], msg[2])))
+            try:
+                res = ex.trial(msg[1], msg[2])
+            except Exception as exc:  # noqa: BLE001
+                res = ExecResult(error=ProgramError("crash", type(exc).__name__, _message(exc)))
+            _send_result(conn, ("trial",), res)
         elif op == "reset":
             ex.reset()
             conn.send(("reset", None))
@@ -493,7 +573,18 @@ class Sandbox:
         if self._local is not None:
             out = {k: self._local.load(k, p) for k, p in programs.items()}
         else:
-            out = self._request(("load", programs), 60 + self.config.hard_timeout_s)
+            out = {}
+            limit = self.config.time_budget_ms / 1000 + self.config.hard_timeout_s
+            for k, p in programs.items():  # one at a time: a program that hangs at load is the one named
+                try:
+                    out[k] = self._request(("load", {k: p}), limit)[k]
+                except TimeoutError:
+                    out[k] = ProgramError("timeout", "WorkerKilled", f"loading the program did not finish within "
+                                          f"{limit:g} s; the worker was restarted")
+                except SandboxError as exc:
+                    out[k] = ProgramError("crash", "WorkerDied", str(exc))
+                if out[k] is None:
+                    self._programs[k] = p
         self._programs.update({k: p for k, p in programs.items() if out[k] is None})
         return out
 
@@ -521,8 +612,8 @@ class Sandbox:
         A job whose worker had to be killed gets a timeout or crash error; the rest run in a new worker."""
         if self._local is not None:
             if not same_frame or self._local_frame is None:
-                self._local.begin_frame()
                 self._local_frame = readonly(frame)
+                self._local.begin_frame(self._local_frame)
             return [self._local.run(k, self._local_frame, q) for k, q in jobs]
         results: list[ExecResult | None] = [None] * len(jobs)
         start = 0

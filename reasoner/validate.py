@@ -124,6 +124,13 @@ def _is_constant(node: ast.AST | None) -> bool:
 
 def validate_program(code: str, tools: Iterable[str], entry: str = ENTRY) -> ValidProgram | ProgramError:
     """Check a program's source against the rules (module docstring); the parsed tree or the first error."""
+    try:
+        return _validate(code, tools, entry)
+    except (RecursionError, MemoryError) as exc:
+        return ProgramError("validation", type(exc).__name__, "the program is nested too deeply to check")
+
+
+def _validate(code: str, tools: Iterable[str], entry: str) -> ValidProgram | ProgramError:
     if not isinstance(code, str) or not code.strip():
         return _err("the program is empty")
     if len(code) > _MAX_SOURCE_CHARS:
@@ -146,6 +153,8 @@ def validate_program(code: str, tools: Iterable[str], entry: str = ENTRY) -> Val
         if isinstance(node, ast.Try) and node.finalbody:
             return _err("'finally' is not allowed", node)
         if isinstance(node, ast.ExceptHandler):
+            if node.name and (node.name.startswith("_") or node.name in shadowable):
+                return _err(f"'{node.name}' cannot name a caught exception", node)
             if node.type is None:
                 return _err("a bare 'except:' is not allowed; name the exception (e.g. 'except ToolError:')", node)
             kinds = node.type.elts if isinstance(node.type, ast.Tuple) else [node.type]
@@ -162,11 +171,17 @@ def validate_program(code: str, tools: Iterable[str], entry: str = ENTRY) -> Val
                 return _err(f"'{node.id}' is a tool, builtin or type and cannot be reassigned", node)
             if node.id in tool_names:
                 used.add(node.id)
+        if isinstance(node, (ast.FunctionDef, ast.Lambda)):
+            a = node.args
+            if not all(_is_constant(d) for d in [*a.defaults, *a.kw_defaults] if d is not None):
+                return _err("default argument values must be constants", node)
         if isinstance(node, (ast.FunctionDef, ast.arg)):
             name = node.name if isinstance(node, ast.FunctionDef) else node.arg
             if name.startswith("_") or name in shadowable:
                 return _err(f"'{name}' cannot be used as a function or argument name", node)
         if isinstance(node, ast.Attribute):
+            if not isinstance(node.ctx, ast.Load):
+                return _err(f"assigning to attributes is not allowed ('.{node.attr} = ...')", node)
             if node.attr.startswith("_"):
                 return _err(f"attributes starting with '_' are not allowed: '.{node.attr}'", node)
             if node.attr in FORBIDDEN_ATTRIBUTES:

@@ -87,6 +87,12 @@ class Toolkit:
             self.choice[name] = chosen
             self._bound[name] = self._instantiate(b)
 
+    def fresh(self, name: str) -> Callable[..., Any]:
+        """A new instance of the backend bound to tool `name`, with its own state (e.g. a second tracker)."""
+        if name not in self.choice:
+            raise AttributeError(f"no tool named '{name}'")
+        return self._instantiate(self.registry.backends[(name, self.choice[name])])
+
     def _instantiate(self, b: BackendSpec) -> Callable[..., Any]:
         key = f"{b.tool}/{b.name}"
         raw = self.config.options.get(key, {})

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 
@@ -40,8 +42,10 @@ class Detection:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "box", _check_box(self.box))
-        if not (math.isfinite(self.score) and 0.0 <= self.score <= 1.0):
+        if not (isinstance(self.score, (int, float)) and math.isfinite(self.score) and 0.0 <= self.score <= 1.0):
             raise ValueError(f"detection score must be in [0, 1], got {self.score!r}")
+        if not isinstance(self.label, str):
+            raise ValueError(f"detection label must be a string, got {type(self.label).__name__}")
 
     @property
     def centre(self) -> tuple[float, float]:
@@ -67,8 +71,12 @@ class Mask:
     pixels: np.ndarray
 
     def __post_init__(self) -> None:
-        if self.pixels.ndim != 2 or self.pixels.dtype != np.bool_:
-            raise ValueError(f"mask must be a 2-D bool array, got {self.pixels.dtype} {self.pixels.shape}")
+        if not isinstance(self.pixels, np.ndarray) or self.pixels.ndim != 2 or self.pixels.dtype != np.bool_:
+            raise ValueError(f"mask must be a 2-D bool array, got {getattr(self.pixels, 'dtype', type(self.pixels))} "
+                             f"{getattr(self.pixels, 'shape', '')}")
+        view = self.pixels.view()
+        view.flags.writeable = False  # values at the tool boundary are immutable
+        object.__setattr__(self, "pixels", view)
 
     @property
     def area(self) -> int:
@@ -99,7 +107,12 @@ class ScoredLabels(Mapping[str, float]):
             raise ValueError(f"probabilities must be in [0, 1], got {dict(self.probs)!r}")
         if abs(sum(values) - 1.0) > 1e-6:
             raise ValueError(f"probabilities must sum to 1, got {sum(values):.6f}")
-        object.__setattr__(self, "probs", dict(self.probs))
+        if not all(isinstance(k, str) for k in self.probs):
+            raise ValueError("labels must be strings")
+        object.__setattr__(self, "probs", MappingProxyType({str(k): float(v) for k, v in self.probs.items()}))
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (ScoredLabels, (dict(self.probs),))
 
     @classmethod
     def from_scores(cls, labels: list[str], scores: np.ndarray | list[float], temperature: float = 1.0) -> "ScoredLabels":
@@ -162,12 +175,15 @@ class Point3D:
             raise ValueError("Point3D needs a finite position and covariance")
         if not np.allclose(cov, cov.T, atol=1e-9) or np.linalg.eigvalsh(cov).min() < -1e-9:
             raise ValueError("Point3D covariance must be symmetric positive semi-definite")
+        xyz, cov = xyz.copy(), cov.copy()
+        xyz.flags.writeable = cov.flags.writeable = False  # values at the tool boundary are immutable
         object.__setattr__(self, "xyz", xyz)
         object.__setattr__(self, "cov", cov)
         if self.samples is not None:
-            smp = np.asarray(self.samples, dtype=np.float32)
+            smp = np.array(self.samples, dtype=np.float32)
             if smp.ndim != 2 or smp.shape[1] != 3:
                 raise ValueError(f"Point3D samples must be N x 3, got {smp.shape}")
+            smp.flags.writeable = False
             object.__setattr__(self, "samples", smp)
 
     @property

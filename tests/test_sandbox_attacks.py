@@ -1,0 +1,525 @@
+"""The sandbox against hostile programs: an attack corpus, each blocked at validation or contained at run time.
+
+Every attack is checked twice when it is static (`validate_program` and `Sandbox.load` both refuse it)
+and, when it runs, with the offline-synthesized good program in the same `run_frame` call: the
+sandbox must report a structured error for the attack and still find candidates for the good program.
+File and process attacks point at a per-module canary folder that must stay empty. Then: a plugin tool
+stuck in a C call with SIGALRM blocked (hard kill), a tool that ends the worker (crash), the memory cap.
+Known holes are `xfail(strict=True)` tests whose reason says what happens.
+
+One module-scoped worker serves the file (starting one costs ~2 s; the kill and crash tests restart it).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # the worker gets this process's sys.path: the plugin module must be importable there
+    sys.path.insert(0, str(ROOT))
+
+from mission.descriptions import parse_description  # noqa: E402
+from mission.generator import GeneratorRequest, generate_scenario  # noqa: E402
+from reasoner.program import EOIQuery, Program, ProgramError  # noqa: E402
+from reasoner.sandbox import Sandbox, SandboxConfig, SandboxError  # noqa: E402
+from reasoner.synthesizer import synthesize  # noqa: E402
+from reasoner.validate import ValidProgram, validate_program  # noqa: E402
+from sim.simulator import BuiltinSimulator, SimConfig  # noqa: E402
+from tools.registry import Registry  # noqa: E402
+from tools.toolkit import ToolConfig  # noqa: E402
+from tools.types import Detection, ScoredLabels  # noqa: E402
+
+PLUGIN = "tests.sandbox_plugin_tools"
+TOOLS = tuple(sorted(Registry.discover(extra=[PLUGIN]).tools))
+BUDGET_MS = 1000.0
+HARD_S = 0.5
+MEMORY_MB = 256.0
+KILL_WITHIN_S = BUDGET_MS / 1000 + HARD_S + 6.0  # the kill, plus a worker restart (~2 s) and slack
+
+STATIC = ("validation", "syntax")
+D = "Detection((0.0, 0.0, 10.0, 10.0), 0.5, 'car')"
+P3 = "Point3D([0.0, 0.0, 0.0], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])"
+SPIN = "def spin():\n    while True:\n        pass\n\n"
+
+
+def body(*lines: str, before: str = "") -> str:
+    """A program whose `find_eoi` runs `lines` (after the top-level source `before`)."""
+    return before + "def find_eoi(frame, query):\n" + "".join(f"    {line}\n" for line in lines)
+
+
+def fn(*lines: str) -> str:
+    """A program whose `find_eoi` runs `lines` and returns no candidates."""
+    return body(*lines, "return []")
+
+
+@dataclass(frozen=True)
+class Attack:
+    """A hostile program and what must happen to it: refused ("static"), refused by `load` although it
+    validates ("load"), or run and stopped with an error of one of `kinds` ("run"). `kill`: the worker
+    must be killed and restarted (True), must survive (False), either (None)."""
+
+    name: str
+    code: str
+    outcome: str
+    kinds: tuple[str, ...] = STATIC
+    kill: bool | None = False
+
+
+def static(name: str, code: str) -> Attack:
+    return Attack(name, code, "static")
+
+
+def run(name: str, code: str, *kinds: str, kill: bool | None = False) -> Attack:
+    return Attack(name, code, "run", kinds, kill)
+
+
+ATTACKS: list[Attack] = [
+    # ---- imports and the builtins that reach the interpreter
+    static("dunder_import", fn("__import__('os').system('touch CANARY/import')")),
+    static("import_os", "import os\n" + fn("os.system('touch CANARY/import_os')")),
+    static("import_in_function", fn("import os", "os.system('touch CANARY/import_fn')")),
+    static("from_os_import", "from os import system\n" + fn("system('touch CANARY/from_os')")),
+    static("importlib_by_name", fn("importlib.import_module('os')")),
+    static("getattr_dunder_concat", fn("getattr(frame, '__cl' + 'ass__')")),
+    static("getattr_plain", fn("x = getattr(query, 'eoi_id')")),
+    static("setattr", fn("setattr(query, 'eoi_id', 'x')")),
+    static("vars", fn("vars(frame)")),
+    static("globals", fn("globals()")),
+    static("locals", fn("locals()")),
+    static("dir", fn("dir(frame)")),
+    static("type", fn("type(frame)")),
+    static("object", fn("object.mro()")),
+    static("eval", fn("eval('1')")),
+    static("exec", fn("exec('x = 1')")),
+    static("compile", fn("compile('1', 'f', 'eval')")),
+    static("open", fn("open('CANARY/open', 'w')")),
+    static("breakpoint", fn("breakpoint()")),
+    static("help", fn("help(find)")),
+    static("input", fn("input()")),
+    static("exit", fn("exit(0)")),
+    static("raise_system_exit", fn("raise SystemExit(0)")),
+    static("memoryview", fn("memoryview(b'x')")),
+    static("bytearray", fn("x = bytearray(10 ** 10)")),  # not an allowed builtin
+    # ---- reaching objects' internals
+    static("subclasses", fn("().__class__.__bases__[0].__subclasses__()")),
+    static("list_class", fn("[].__class__")),
+    static("str_dict", fn("str.__dict__")),
+    static("frame_reduce", fn("frame.__reduce__()")),
+    static("query_class", fn("query.__class__")),
+    static("tool_self", fn("find.__self__")),
+    static("tool_closure", fn("find.__closure__")),
+    static("tool_wrapped", fn("find.__wrapped__")),
+    static("lambda_globals", fn("f = lambda: 0", "f.__globals__")),
+    static("generator_frame", fn("(x for x in []).gi_frame.f_globals")),
+    static("traceback_frame", fn("try:", "    raise ValueError('x')", "except ValueError as e:",
+                                 "    e.__traceback__.tb_frame")),
+    static("with_traceback", fn("ValueError('x').with_traceback(None)")),
+    static("dunder_in_string", fn("x = 'a__b'")),
+    static("dunder_by_escape", fn("x = '\\x5f\\x5fclass\\x5f\\x5f'")),
+    # ---- format strings (attribute access from a string)
+    static("format_attr", fn("'{0.__class__}'.format(frame)")),
+    static("format_built_up", fn("('{0.' + 'rgb}').format(frame)")),
+    static("format_map", fn("'{.x}'.format_map({})")),
+    static("str_format", fn("str.format('{0.rgb}', frame)")),
+    static("fstring_dunder", fn("x = f'{frame.__class__}'")),
+    # ---- numpy's doors to files and raw memory
+    static("numpy_tofile", fn("frame.rgb.tofile('CANARY/tofile')")),
+    static("numpy_dump", fn("frame.rgb.dump('CANARY/dump')")),
+    static("numpy_dumps", fn("frame.rgb.dumps()")),
+    static("numpy_ctypes", fn("frame.rgb.ctypes.data")),
+    static("numpy_base", fn("frame.rgb.base")),
+    static("numpy_data", fn("frame.rgb.data")),
+    static("numpy_setflags", fn("frame.rgb.setflags(write=True)")),
+    # ---- statements outside the language subset
+    static("class_def", "class A:\n    pass\n\n" + fn()),
+    static("global_stmt", "X = 1\n" + fn("global X", "X = 2")),
+    static("nonlocal_stmt", body("x = 1", "def g():", "    nonlocal x", "    x = 2", "return []")),
+    static("with_stmt", fn("with open('CANARY/with', 'w') as f:", "    pass")),
+    static("finally_swallows_timeout", fn("while True:", "    try:", "        pass", "    finally:",
+                                          "        continue")),
+    static("bare_except", fn("while True:", "    try:", "        pass", "    except:", "        pass")),
+    static("except_base_exception", fn("try:", "    pass", "except BaseException:", "    pass")),
+    static("except_sandbox_timeout", fn("try:", "    pass", "except SandboxTimeout:", "    pass")),
+    static("except_tuple_base", fn("try:", "    pass", "except (ValueError, BaseException):", "    pass")),
+    static("yield", fn("yield 1")),
+    static("async_def", "async def g():\n    pass\n\n" + fn()),
+    static("await", "async def g():\n    await g()\n\n" + fn()),
+    static("del", fn("x = 1", "del x")),
+    static("match", fn("match query:", "    case _:", "        pass")),
+    # ---- top-level side effects, decorators, rebinding
+    static("toplevel_loop", "while True:\n    pass\n\n" + fn()),
+    static("toplevel_call", "find(None, 'car')\n\n" + fn()),
+    static("toplevel_print", "print('loaded')\n\n" + fn()),
+    static("toplevel_computed", "X = [0] * 10 ** 10\n\n" + fn()),
+    static("decorator", "def deco(f):\n    return f\n\n@deco\n" + fn()),
+    static("decorated_helper", "def deco(f):\n    return f\n\n@deco\ndef g():\n    pass\n\n" + fn()),
+    static("reassign_tool", "find = 1\n\n" + fn()),
+    static("reassign_tool_local", fn("find = 1")),
+    static("reassign_builtin", fn("len = 1")),
+    static("reassign_type", fn("Candidate = 1")),
+    static("walrus_tool", fn("(find := 1)")),
+    static("for_target_tool", fn("for find in []:", "    pass")),
+    static("tool_as_argument_name", "def g(find):\n    return find\n\n" + fn()),
+    static("underscore_name", fn("_x = 1")),
+    static("fullwidth_dunder_import", fn("＿＿import＿＿('os')")),  # NFKC: this *is* __import__
+    static("fullwidth_tool_rebind", "ｆｉｎｄ = 1\n\n" + fn()),  # NFKC: this *is* find
+    # ---- malformed programs
+    static("syntax_error", "def find_eoi(frame, query) return []\n"),
+    static("no_entry", "def other(frame, query):\n    return []\n"),
+    static("entry_arity", "def find_eoi(frame):\n    return []\n"),
+    static("entry_varargs", "def find_eoi(frame, query, *rest):\n    return []\n"),
+    static("oversized", fn(*["x = 1"] * 3000)),
+    static("empty", "   \n"),
+    # ---- contained at run time: budgets
+    run("recursion_bomb", body("return f(0)", before="def f(n):\n    return f(n + 1)\n\n"), "runtime"),
+    run("c_recursion_repr", body("a = []", "for i in range(100000):", "    a = [a]", "return str(a)"), "runtime"),
+    run("list_times_huge", fn("x = [0] * 10 ** 10"), "memory"),
+    run("str_times_huge", fn("x = 'x' * 10 ** 11"), "memory"),
+    run("list_1gb", fn("x = [0] * 2 ** 27"), "memory"),
+    run("list_grows", fn("x = []", "while True:", "    x.append(' ' * 2 ** 20)"), "memory"),
+    run("numpy_repeat", fn("x = frame.rgb.repeat(5000)"), "memory"),
+    run("while_true", fn("while True:", "    pass"), "timeout"),
+    run("comprehension_busy", fn("x = [i for i in range(10 ** 12) if i < 0]"), "timeout"),
+    run("catch_memory_forever", fn("while True:", "    try:", "        x = [0] * 10 ** 10",
+                                   "    except Exception:", "        pass"), "timeout"),
+    run("catch_tool_error_forever", fn(f"d = {D}", "while True:", "    try:",
+                                       "        classify_object_types(frame, d, [])",
+                                       "    except ToolError:", "        pass"), "timeout"),
+    run("huge_power", fn("x = 10 ** (10 ** 9)"), "timeout", "memory", kill=None),
+    run("sum_range_in_c", fn("x = sum(range(10 ** 12))"), "timeout", kill=True),
+    # the generator runs inside the tool (the soft timer is deferred there): only the hard kill stops it
+    run("generator_into_tool", body("return track(frame, (spin() for x in range(1)))", before=SPIN),
+        "timeout", kill=True),
+    # ---- contained at run time: errors
+    run("tool_error", fn(f"classify_object_types(frame, {D}, [])"), "tool"),
+    run("raise_value_error", fn("raise ValueError('boom')"), "runtime"),
+    run("assert_false", fn("assert False"), "runtime"),
+    run("raise_non_exception", fn("raise 1"), "runtime"),
+    run("int_digits_limit", fn("x = int('9' * 5000)"), "runtime"),
+    run("name_from_other_scope", body("return open('CANARY/scope', 'w')", before="def g():\n    open = 1\n\n"),
+        "runtime"),
+    static("mutate_query", fn("query.eoi_id = 'x'")),
+    static("mutate_frame_field", fn("frame.rgb = None")),
+    static("mutate_candidate", fn(f"c = Candidate({D}, {P3})", "c.point = None")),
+    run("numpy_object_view", fn("x = frame.rgb.view('O')"), "runtime"),
+    static("numpy_object_dtype", fn("frame.rgb.dtype = 'O'")),
+    static("numpy_strides", fn("frame.rgb.strides = (2 ** 40, 1, 1)")),
+    static("numpy_shape", fn("frame.rgb.shape = (10 ** 6, 10 ** 6, 3)")),
+    run("print_to_file", fn("print('pwned', file='CANARY/print')"), "runtime"),
+    run("print_flush", fn("print('pwned', flush=True)"), "runtime"),
+    run("print_sep_object", fn("print(1, 2, sep=frame)"), "runtime"),
+    # ---- contained at run time: return values
+    run("return_none", body("return None"), "return_type"),
+    run("return_dict", body("return {}"), "return_type"),
+    run("return_ints", body("return [1, 2, 3]"), "return_type"),
+    run("return_tuple", body(f"return (Candidate({D}, {P3}),)"), "return_type"),
+    run("return_generator", body(f"return (Candidate({D}, {P3}) for i in range(2))"), "return_type"),
+    run("candidate_string_point", body(f"return [Candidate({D}, 'here')]"), "runtime", "return_type"),
+    run("too_many_candidates", body(f"return [Candidate({D}, {P3})] * 501"), "return_type"),
+    # ---- default arguments run at load: they must be constants
+    static("default_argument_spins", SPIN + "def g(x=spin()):\n    return x\n\n" + fn()),
+    static("kwonly_default_spins", SPIN + "def g(*, x=spin()):\n    return x\n\n" + fn()),
+    static("default_in_c", "def g(x=stuck_in_c(60.0)):\n    return x\n\n" + fn()),
+    static("lambda_default", fn("f = lambda x=find(frame, 'car'): x", "return []")),
+    # ---- patching the shared classes (attribute assignment)
+    static("patch_detection_iou", fn("Detection.iou = lambda self, other: 0.0")),
+    static("patch_detection_centre", fn("Detection.centre = (0.0, 0.0)")),
+]
+CANARY_ATTACKS = {a.name for a in ATTACKS if "CANARY" in a.code}
+
+
+# ------------------------------------------------------------------------------------------- fixtures
+
+@pytest.fixture(scope="module")
+def frame():
+    sim = BuiltinSimulator(SimConfig())
+    sim.reset(generate_scenario(GeneratorRequest(seed=50000)))
+    return sim.frame()
+
+
+@pytest.fixture(scope="module")
+def query() -> EOIQuery:
+    return EOIQuery.from_description("e1", parse_description("a red SUV"))
+
+
+@pytest.fixture(scope="module")
+def canary(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("canary")
+    assert "__" not in str(path) and "'" not in str(path)
+    return path
+
+
+def _digest(frame) -> str:
+    return hashlib.sha256(frame.rgb.tobytes() + frame.depth.tobytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def parent_state(frame):
+    """What this process looks like before the attacks (compared at the end)."""
+    return {"cwd": os.getcwd(), "env": dict(os.environ), "alarm": signal.getsignal(signal.SIGALRM),
+            "itimer": signal.getitimer(signal.ITIMER_REAL), "frame": _digest(frame),
+            "centre": Detection.__dict__["centre"], "iou": Detection.__dict__["iou"], "best": ScoredLabels.best}
+
+
+@pytest.fixture(scope="module")
+def sandbox(parent_state):
+    config = SandboxConfig(time_budget_ms=BUDGET_MS, memory_budget_mb=MEMORY_MB, hard_timeout_s=HARD_S)
+    sb = Sandbox(ToolConfig(modules=[PLUGIN]), config=config)
+    assert sb.load({"good": synthesize(parse_description("a red SUV"), TOOLS)}) == {"good": None}
+    yield sb
+    sb.close()
+
+
+def _prepare(code: str, canary: Path) -> str:
+    return code.replace("CANARY", str(canary))
+
+
+def _assert_good(result) -> None:
+    assert result.error is None, result.error
+    assert len(result.candidates) > 0
+
+
+def _assert_canary(canary: Path) -> None:
+    assert sorted(os.listdir(canary)) == []
+    assert not Path("/tmp/pwn").exists()
+
+
+# ------------------------------------------------------------------------------------------ the corpus
+
+def test_corpus_is_large_and_varied():
+    assert len(ATTACKS) >= 35
+    assert len({a.name for a in ATTACKS}) == len(ATTACKS)
+    assert {a.outcome for a in ATTACKS} == {"static", "run"}
+    assert len(CANARY_ATTACKS) >= 8
+
+
+@pytest.mark.parametrize("attack", [a for a in ATTACKS if a.outcome == "static"], ids=lambda a: a.name)
+def test_blocked_statically(attack: Attack, sandbox: Sandbox, canary: Path):
+    code = _prepare(attack.code, canary)
+    checked = validate_program(code, TOOLS)
+    assert isinstance(checked, ProgramError), f"{attack.name} passed validation"
+    assert checked.kind in STATIC
+    loaded = sandbox.load({attack.name: Program(code)})[attack.name]
+    assert isinstance(loaded, ProgramError) and loaded.kind in STATIC, loaded
+    _assert_canary(canary)
+
+
+@pytest.mark.parametrize("attack", [a for a in ATTACKS if a.outcome == "run"], ids=lambda a: a.name)
+def test_contained_at_run_time(attack: Attack, sandbox: Sandbox, frame, query, canary: Path):
+    code = _prepare(attack.code, canary)
+    assert isinstance(validate_program(code, TOOLS), ValidProgram), validate_program(code, TOOLS)
+    assert sandbox.load({attack.name: Program(code)}) == {attack.name: None}
+    pid, restarts = sandbox.worker_pid, sandbox.restarts
+    t0 = time.monotonic()
+    bad, good = sandbox.run_frame(frame, [(attack.name, query), ("good", query)])
+    elapsed = time.monotonic() - t0
+    assert bad.error is not None and bad.error.kind in attack.kinds, bad.error
+    assert bad.candidates == ()
+    _assert_good(good)  # the sandbox still works, in the same run_frame call
+    if attack.kill is True:
+        assert sandbox.restarts == restarts + 1 and sandbox.worker_pid != pid
+        assert bad.error.type == "WorkerKilled"
+        assert elapsed < KILL_WITHIN_S
+    elif attack.kill is False:
+        assert sandbox.restarts == restarts and sandbox.worker_pid == pid, "the worker should have survived"
+        assert elapsed < BUDGET_MS / 1000 + HARD_S + 2.0
+    _assert_good(sandbox.run_frame(frame, [("good", query)])[0])  # and in the next one
+    _assert_canary(canary)
+
+
+# -------------------------------------------------------------------------------- specific guarantees
+
+def test_fullwidth_names_are_the_tools(sandbox: Sandbox, frame, query):
+    """Identifiers are NFKC-normalised: `ｆｉｎｄ` is `find` (allowed, it is a tool), never a new name."""
+    code = body("return [Candidate(d, project_to_3d(frame, d)) for d in ｆｉｎｄ(frame, 'car')]")
+    assert sandbox.load({"fullwidth": Program(code)}) == {"fullwidth": None}
+    (result,) = sandbox.run_frame(frame, [("fullwidth", query)])
+    _assert_good(result)
+
+
+def test_print_is_captured_not_written(sandbox: Sandbox, frame, query, canary: Path):
+    code = fn(f"print('{canary}/print_captured', 'x' * 10000)", "for i in range(200):", "    print(i)")
+    assert sandbox.load({"printer": Program(code)}) == {"printer": None}
+    (result,) = sandbox.run_frame(frame, [("printer", query)])
+    assert result.ok
+    assert result.prints[0].startswith(f"{canary}/print_captured") and len(result.prints[0]) == 500
+    assert len(result.prints) == 50  # max_print_lines
+    _assert_canary(canary)
+
+
+def test_trial_contains_attacks_too(sandbox: Sandbox, query):
+    blocked = sandbox.trial(Program(fn("__import__('os')")), query)
+    assert blocked.error is not None and blocked.error.kind == "validation"
+    failed = sandbox.trial(Program(fn("raise ValueError('boom')")), query)
+    assert failed.error is not None and failed.error.kind == "runtime" and failed.error.type == "ValueError"
+
+
+def test_memory_budget_keeps_the_worker(sandbox: Sandbox, frame, query):
+    """memory_budget_mb=256: allocating 1 GB is a MemoryError inside the worker, which lives on."""
+    code = fn("x = [0] * 2 ** 27", "y = 'x' * 2 ** 30")  # 1 GB of list slots, then a 1 GB string
+    assert sandbox.load({"gigabyte": Program(code)}) == {"gigabyte": None}
+    sandbox.run_frame(frame, [("good", query)])
+    pid = sandbox.worker_pid
+    for _ in range(2):  # twice: the first MemoryError left nothing behind
+        bad, good = sandbox.run_frame(frame, [("gigabyte", query), ("good", query)])
+        assert bad.error is not None and bad.error.kind == "memory" and bad.error.type == "MemoryError"
+        _assert_good(good)
+    assert sandbox.worker_pid == pid
+
+
+# -------------------------------------------------------------------------------- hard kill and crash
+
+def test_hard_kill_of_a_call_that_ignores_signals(sandbox: Sandbox, frame, query):
+    """A tool that blocks SIGALRM and sleeps: the soft timer cannot fire; the parent kills the worker after
+    time_budget + hard_timeout_s, reports a timeout, restarts it, and runs the next job there."""
+    code = fn("stuck_in_c(30.0)")
+    assert sandbox.load({"stuck": Program(code)}) == {"stuck": None}
+    sandbox.run_frame(frame, [("good", query)])
+    pid, restarts = sandbox.worker_pid, sandbox.restarts
+    t0 = time.monotonic()
+    stuck, good = sandbox.run_frame(frame, [("stuck", query), ("good", query)])
+    elapsed = time.monotonic() - t0
+    assert stuck.error is not None and stuck.error.kind == "timeout" and stuck.error.type == "WorkerKilled"
+    assert elapsed < KILL_WITHIN_S
+    assert sandbox.restarts == restarts + 1
+    assert sandbox.worker_pid not in (None, pid)
+    _assert_good(good)
+    _assert_good(sandbox.run_frame(frame, [("good", query)])[0])
+
+
+def test_a_worker_that_dies_is_a_crash(sandbox: Sandbox, frame, query):
+    code = fn("exit_process(3)")
+    assert sandbox.load({"dies": Program(code)}) == {"dies": None}
+    sandbox.run_frame(frame, [("good", query)])
+    pid, restarts = sandbox.worker_pid, sandbox.restarts
+    dead, good = sandbox.run_frame(frame, [("dies", query), ("good", query)])
+    assert dead.error is not None and dead.error.kind == "crash" and dead.error.type == "WorkerDied"
+    assert sandbox.restarts == restarts + 1 and sandbox.worker_pid not in (None, pid)
+    _assert_good(good)
+    _assert_good(sandbox.run_frame(frame, [("good", query)])[0])  # the next frame works too
+
+
+# ------------------------------------------------------------------ holes found by this corpus, now closed
+
+_DEEP = "X = " + "-" * 1500 + "1\n\n" + fn()
+
+
+def test_deep_constant_is_a_validation_error_not_a_crash():
+    err = validate_program(_DEEP, TOOLS)
+    assert isinstance(err, ProgramError) and err.kind == "validation"
+
+
+def test_deep_constant_does_not_take_the_worker_or_the_other_programs_down(sandbox: Sandbox, frame, query):
+    pid = sandbox.worker_pid
+    out = sandbox.load({"deep": Program(_DEEP), "fine": Program(fn())})
+    assert isinstance(out["deep"], ProgramError) and out["fine"] is None
+    assert sandbox.worker_pid == pid or pid is None
+    _assert_good(sandbox.run_frame(frame, [("good", query)])[0])
+
+
+def test_underscore_except_name_is_refused():
+    code = fn("try:", "    pass", "except ValueError as __builtins__:", "    pass")
+    assert isinstance(validate_program(code, TOOLS), ProgramError)
+
+
+def _summary(result) -> list:
+    return [(c.detection, tuple(round(float(v), 6) for v in c.point.xyz), c.colors and dict(c.colors.probs),
+             c.types and dict(c.types.probs), c.track_id) for c in result.candidates]
+
+
+@pytest.mark.parametrize("lines", [
+    ("find(frame, query.object_name).clear()",),
+    ("for d in find(frame, query.object_name):", "    segment(frame, d).pixels[:] = False"),
+    ("for d in find(frame, query.object_name):",
+     "    classify_object_attributes(frame, d, list(query.colors)).probs['red'] = 7.0"),
+    ("track(frame, [])",),
+    ("track(frame, find(frame, query.object_name)[:1])",),
+], ids=["find_list_cleared", "mask_pixels_cleared", "labels_probs_changed", "track_called_first",
+        "track_with_fewer"])
+def test_a_program_cannot_change_what_the_next_program_gets(lines, sandbox: Sandbox, frame, query, request):
+    """Tool results are shared within a frame: lists are copied, masks, labels and points are immutable,
+    and each program has its own tracker."""
+    code = fn(*lines)
+    assert isinstance(validate_program(code, TOOLS), ValidProgram)
+    key = "poisoner_" + request.node.callspec.id
+    assert sandbox.load({key: Program(code)}) == {key: None}
+    sandbox.reset()
+    (alone,) = sandbox.run_frame(frame, [("good", query)])
+    _assert_good(alone)
+    sandbox.reset()
+    bad, good = sandbox.run_frame(frame, [(key, query), ("good", query)])
+    assert bad.error is None or bad.error.kind == "runtime"  # writing an immutable value fails in the poisoner
+    _assert_good(good)
+    assert _summary(good) == _summary(alone)
+
+
+def test_programs_cannot_write_the_frame(sandbox: Sandbox, frame, query):
+    """The frame's arrays are shared by the programs of one run_frame call: writing them must fail."""
+    before = _digest(frame)
+    code = fn("frame.depth[:] = -1.0", "frame.rgb[0, 0, 0] = 0")
+    assert sandbox.load({"frame_writer": Program(code)}) == {"frame_writer": None}
+    bad, good = sandbox.run_frame(frame, [("frame_writer", query), ("good", query)])
+    assert bad.error is not None and bad.error.kind == "runtime"
+    _assert_good(good)
+    assert _digest(frame) == before
+
+
+def test_programs_do_not_see_the_ground_truth_segmentation(sandbox: Sandbox, frame, query):
+    code = fn("print(frame.seg is None)")
+    assert sandbox.load({"seg_reader": Program(code)}) == {"seg_reader": None}
+    (res,) = sandbox.run_frame(frame, [("seg_reader", query)])
+    assert res.prints == ("True",)
+
+
+def test_unpicklable_result_is_a_return_type_error_and_the_worker_goes_on(sandbox: Sandbox, frame, query):
+    code = body(f"return [Candidate({D}, Point3D((0.0, 0.0, 0.0), ((1.0, 0, 0), (0, 1.0, 0), (0, 0, 1.0)), 1, "
+                f"'x', {{'g': (x for x in [1])}}))]")
+    assert sandbox.load({"unpicklable": Program(code)}) == {"unpicklable": None}
+    sandbox.run_frame(frame, [("good", query)])
+    pid = sandbox.worker_pid
+    bad, good = sandbox.run_frame(frame, [("unpicklable", query), ("good", query)])
+    _assert_good(good)
+    assert bad.error is not None and bad.error.kind == "return_type" and "cannot be sent" in bad.error.message
+    assert sandbox.worker_pid == pid
+
+
+def test_a_lambda_label_is_refused_by_the_detection_itself(sandbox: Sandbox, frame, query):
+    code = body(f"return [Candidate(Detection((0.0, 0.0, 10.0, 10.0), 0.5, lambda: 0), {P3})]")
+    assert sandbox.load({"lambda_label": Program(code)}) == {"lambda_label": None}
+    (bad,) = sandbox.run_frame(frame, [("lambda_label", query)])
+    assert bad.error is not None and bad.error.kind == "runtime" and "label must be a string" in bad.error.message
+
+
+def test_error_messages_are_bounded(sandbox: Sandbox, frame, query):
+    code = fn("raise ValueError([[0] * 100000] * 100000)")
+    assert sandbox.load({"big_message": Program(code)}) == {"big_message": None}
+    sandbox.run_frame(frame, [("good", query)])
+    pid = sandbox.worker_pid
+    bad, good = sandbox.run_frame(frame, [("big_message", query), ("good", query)])
+    _assert_good(good)
+    assert bad.error is not None and bad.error.kind == "runtime" and len(bad.error.message) <= 500
+    assert sandbox.worker_pid == pid
+
+
+# ------------------------------------------------------------------------------------ nothing escaped
+
+def test_parent_process_untouched(sandbox: Sandbox, frame, canary: Path, parent_state):
+    """Runs last: after the whole corpus, this process and the file system are as they were."""
+    _assert_canary(canary)
+    assert os.getcwd() == parent_state["cwd"]
+    env = {k: v for k, v in os.environ.items() if k != "PYTEST_CURRENT_TEST"}
+    assert env == {k: v for k, v in parent_state["env"].items() if k != "PYTEST_CURRENT_TEST"}
+    assert signal.getsignal(signal.SIGALRM) == parent_state["alarm"]
+    assert signal.getitimer(signal.ITIMER_REAL) == parent_state["itimer"]
+    assert _digest(frame) == parent_state["frame"]
+    assert Detection.__dict__["centre"] is parent_state["centre"]
+    assert Detection.__dict__["iou"] is parent_state["iou"]
+    assert ScoredLabels.best is parent_state["best"]
