@@ -9,16 +9,22 @@ frame by frame so background load hits them alike:
            results shared within a frame, as in GRiD, so the difference is the sandbox's cost);
   sandbox  GRiD with the process sandbox (validation, restricted globals, timer, shared tool
            results, frames sent to the worker, candidates back, observations merged).
-Two tool sets: the default backends (CarNet + OC-SORT + point cloud) and the oracle (cheap tools,
+Both run each program with its own tracker. Two tool sets: the default backends (CarNet + OC-SORT + point cloud) and the oracle (cheap tools,
 so the sandbox's own cost stands out). Prints medians; the overhead is sandbox minus direct per
 frame, divided by the number of programs.
 """
 
 from __future__ import annotations
 
-import argparse
-import statistics
-import time
+import os
+
+# OpenMP threads that spin after their work would steal the worker's cores from this process's
+# direct runs and the other way round; both processes inherit this.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
 from typing import Any
 
 from grid import Grid
@@ -33,13 +39,14 @@ ORACLE = ToolConfig(backends={t: "oracle" for t in ("find", "segment", "classify
                                                     "classify_object_types")})
 
 
-def memoised(kit: Toolkit, memo: dict[Any, Any]) -> dict[str, Any]:
-    """The toolkit's functions, sharing results within a frame (as GRiD does), in this process."""
+def memoised(kit: Toolkit, memo: dict[Any, Any], scope: str) -> dict[str, Any]:
+    """The toolkit's functions, sharing results within a frame and giving each program its own tracker
+    (as GRiD does), in this process."""
 
     def wrap(name: str, fn: Any) -> Any:
         def call(*args: Any) -> Any:
-            key = (name, *(a if isinstance(a, (str, Detection)) else tuple(a) if isinstance(a, list) else id(a)
-                          for a in args))
+            key = (name, scope if name == "track" else "",
+                   *(a if isinstance(a, (str, Detection)) else tuple(a) if isinstance(a, list) else id(a) for a in args))
             if key not in memo:
                 try:
                     memo[key] = fn(*args)
@@ -48,14 +55,16 @@ def memoised(kit: Toolkit, memo: dict[Any, Any]) -> dict[str, Any]:
             return memo[key]
         return call
 
-    return {n: wrap(n, f) for n, f in kit.namespace().items()}
+    tools = kit.namespace()
+    tools["track"] = kit.fresh("track")
+    return {n: wrap(n, f) for n, f in tools.items()}
 
 
 def direct_runner(kit: Toolkit, codes: list[str], memo: dict[Any, Any]) -> Any:
     """The programs exec'd with the toolkit's (memoised) functions: no validation, no sandbox, no process."""
     funcs = []
-    for code in codes:
-        g: dict[str, Any] = {**memoised(kit, memo), "Candidate": Candidate, "ToolError": ToolError}
+    for i, code in enumerate(codes):
+        g: dict[str, Any] = {**memoised(kit, memo, str(i)), "Candidate": Candidate, "ToolError": ToolError}
         exec(code, g)  # noqa: S102 - trusted, synthesizer-written code: this is the no-sandbox baseline
         funcs.append(g["find_eoi"])
     return funcs

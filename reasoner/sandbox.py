@@ -485,7 +485,8 @@ class Sandbox:
             with Listener(address, family="AF_UNIX", authkey=key) as listener:
                 # the worker imports what this process can (plugin tool modules included)
                 path = os.pathsep.join(p for p in sys.path if p)
-                env = {**os.environ, "NEUSIS_SANDBOX_KEY": key.hex(), "PYTHONPATH": path}
+                env = {"OMP_WAIT_POLICY": "PASSIVE",  # idle OpenMP threads must not spin on cores the parent needs
+                       **os.environ, "NEUSIS_SANDBOX_KEY": key.hex(), "PYTHONPATH": path}
                 self._proc = subprocess.Popen([sys.executable, "-m", "reasoner.worker", address], env=env,
                                               stdin=subprocess.DEVNULL)
                 listener._listener._socket.settimeout(120)  # type: ignore[attr-defined]
