@@ -42,8 +42,8 @@ class EOIProgram:
         return EOIQuery.from_description(self.eoi_id, self.description)
 
 
-def _known(labels: ScoredLabels | None, vocab: tuple[str, ...]) -> dict[str, float] | None:
-    """A distribution restricted to the vocabulary (None when it names none of it)."""
+def known_distribution(labels: ScoredLabels | None, vocab: tuple[str, ...]) -> dict[str, float] | None:
+    """A distribution restricted to the vocabulary, ready for `match_probability` (None when it names none of it)."""
     if labels is None:
         return None
     kept = {k.lower(): v for k, v in labels.items() if k.lower() in vocab}
@@ -96,6 +96,16 @@ class Grid:
         """Forget tool state (tracks) before a new mission."""
         self.sandbox.reset()
 
+    def close(self) -> None:
+        """Stop the sandbox (its worker process)."""
+        self.sandbox.close()
+
+    def __enter__(self) -> "Grid":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     def process(self, frame: Frame) -> FrameObservations:
         """Run every EOI's program on the frame; the merged observations, errors and timings."""
         t0 = time.perf_counter()
@@ -135,7 +145,7 @@ class Grid:
             colors = next((c.colors for _, c in items if c.colors is not None), None)
             types = next((c.types for _, c in items if c.types is not None), None)
             track = next((c.track_id for _, c in items if c.track_id is not None), None)
-            pc, pt = _known(colors, CAR_COLORS), _known(types, CAR_TYPES)
+            pc, pt = known_distribution(colors, CAR_COLORS), known_distribution(types, CAR_TYPES)
             matches = {eoi: self.eois[eoi].description.match_probability(pc, pt) for eoi in dict(items)}
             out.append(Observation(frame.index, frame.t, det, first.point, colors, types, track, matches,
                                    frame.camera, frame.pose))

@@ -79,6 +79,7 @@ class ToolCall:
     result: Any
     seconds: float
     shared: bool
+    kwargs: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -181,7 +182,7 @@ class Executor:
             hit = state.memo.get(key)
             if hit is not None:
                 if state.calls is not None:
-                    state.calls.append(ToolCall(name, args, hit[0], 0.0, True))
+                    state.calls.append(ToolCall(name, args, hit[0], 0.0, True, dict(kwargs)))
                 return _fresh_container(hit[0])
             if stateful and scope in state.tracked:
                 raise ToolError(f"{name} was already called in this frame with other detections; call it once per frame")
@@ -197,7 +198,7 @@ class Executor:
                 raise SandboxTimeout()
             state.memo[key] = (out, args, kwargs)  # the arguments stay alive: their ids stay unique
             if state.calls is not None:
-                state.calls.append(ToolCall(name, args + tuple(kwargs.values()), out, time.perf_counter() - t0, False))
+                state.calls.append(ToolCall(name, args, out, time.perf_counter() - t0, False, dict(kwargs)))
             if stateful:
                 state.tracked[scope] = key
             return _fresh_container(out)

@@ -70,6 +70,8 @@ class WorldObject:
     first_t: float = 0.0
     last_t: float = 0.0
     rules: list[str] = field(default_factory=list)
+    seen: list[dict[str, Any]] = field(default_factory=list)
+    """A summary of each observation: frame, time, measured point and its sd, best colour/type, track id."""
 
     @property
     def n(self) -> int:
@@ -146,10 +148,17 @@ class WorldModel:
                           [np.array(z)], [], set(), obs.t, obs.t)
         self._next_id += 1
         self.objects[obj.id] = obj
-        self._observe_attributes(obj, obs)
+        self._observe_attributes(obj, obs, z, R)
         return obj
 
-    def _observe_attributes(self, obj: WorldObject, obs: Observation) -> None:
+    def _observe_attributes(self, obj: WorldObject, obs: Observation, z: np.ndarray | None = None,
+                            R: np.ndarray | None = None) -> None:
+        obj.seen.append({"frame": obs.frame_index, "t": obs.t,
+                         "xyz": [round(float(v), 2) for v in (obs.point.xyz if z is None else z)],
+                         "sd_m": round(float(np.sqrt(np.trace((obs.point.cov if R is None else R)[:2, :2]) / 2)), 2),
+                         "color": obs.colors.best()[0] if obs.colors is not None else None,
+                         "type": obs.types.best()[0] if obs.types is not None else None,
+                         "track_id": obs.track_id, "score": round(obs.detection.score, 3)})
         if obs.colors is not None:
             obj.colors.update(obs.colors.probs)
         if obs.types is not None:
@@ -195,7 +204,7 @@ class WorldModel:
             pts = np.array(obj.points)
             obj.position = pts.mean(axis=0)
             obj.covariance = R / len(pts)
-        self._observe_attributes(obj, obs)
+        self._observe_attributes(obj, obs, z, R)
 
     # ------------------------------------------------------------------------------- matching
     def match(self, obj: WorldObject, eoi_id: str) -> tuple[float, dict[str, Any]]:
@@ -214,7 +223,7 @@ class WorldModel:
         return {**terms, "colors": obj.colors.probs, "types": obj.types.probs, "frames": list(obj.frames),
                 "n_observations": obj.n, "track_ids": sorted(obj.track_ids), "position_sd_m": obj.sd_m(),
                 "covariance": obj.covariance.round(4).tolist(), "rules": sorted(set(obj.rules)),
-                "mode": self.config.mode}
+                "observations": obj.seen[-20:], "mode": self.config.mode}
 
     def _report(self, eoi: str, obj: WorldObject, p: float, terms: dict[str, Any], kind: str) -> Report:
         x, y, z = (float(v) for v in obj.position)

@@ -45,6 +45,11 @@ class Report:
             lines.append(f"  frames: {', '.join(map(str, e['frames'][:20]))}{' ...' if len(e['frames']) > 20 else ''}")
         if "track_ids" in e and e["track_ids"]:
             lines.append(f"  track ids: {', '.join(map(str, e['track_ids']))}")
+        if e.get("covariance"):
+            lines.append(f"  filter state: covariance {e['covariance']} ({e.get('mode', '')} mode)")
         if e.get("rules"):
             lines.append(f"  world reasoning: {e['rules']}")
+        for o in e.get("observations", [])[-8:]:
+            lines.append(f"    frame {o['frame']} t={o['t']:.1f}s: at {o['xyz']} (sd {o['sd_m']} m), {o['color']} "
+                         f"{o['type']}, track {o['track_id']}, score {o['score']}")
         return "\n".join(lines)
