@@ -14,7 +14,7 @@ import math
 import os
 import textwrap
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 import shapely
@@ -180,11 +180,13 @@ class _LabelPlacer:
 
 
 def draw_scenario(scenario: mission.Scenario, out_path: str | Path, show_truth: bool = False,
-                  dpi: int = 110) -> Path:
+                  dpi: int = 110, overlay: Callable[[Any, dict[str, Any]], None] | None = None,
+                  title_extra: str = "") -> Path:
     """Draw the scenario's bird's-eye view to a PNG at `out_path` (written atomically) and return the path.
 
     With `show_truth`, each EOI's true car (``scenario.truth``) is ringed and labelled with the EOI id;
-    without it the image reveals nothing about the truth.
+    without it the image reveals nothing about the truth. `overlay(ax, eoi_colors)` draws on top
+    (a flight path, reports) before the figure is saved.
     """
     out = Path(out_path)
     world = mission.resolve_world(scenario)
@@ -348,9 +350,10 @@ def draw_scenario(scenario: mission.Scenario, out_path: str | Path, show_truth: 
                  f"{w.size_m:g} m \u00d7 {w.size_m:g} m, {_count(len(layout.houses), 'house')}, "
                  f"{_count(len(world.cars), 'car')}, {_count(len(m.aois), 'AOI')}, {_count(len(m.kozs), 'KOZ')}, "
                  f"time limit {m.time_limit_s:g} s, altitude {m.altitude_m:g} m"
-                 + ("  [ground truth shown]" if show_truth else ""),
+                 + ("  [ground truth shown]" if show_truth else "") + title_extra,
                  fontsize=10, loc="left")
-
+    if overlay is not None:
+        overlay(ax, dict(eoi_color))
     return _save_atomic(canvas, out)
 
 

@@ -33,6 +33,7 @@ from reasoner import Reasoner, Sandbox, SandboxConfig
 from sim import BuiltinSimulator, SimConfig
 from tools import Registry, ToolConfig
 from worldmodel import CoverageMap, Report, WorldKnowledge, WorldModel, WorldModelConfig
+from worldmodel.reports import reports_document as reports_json
 
 from .perception_eval import DEFAULT_CONDITIONS, flight_poses, parse_seeds
 
@@ -105,16 +106,6 @@ def replay(stream: Stream, config: WorldModelConfig) -> tuple[WorldModel, list[R
     for fo, cells in zip(stream.frames, stream.coverage):
         wm.update(fo, cells)
     return wm, list(wm.online), wm.offline_reports()
-
-
-def reports_json(online: Sequence[Report], offline: Sequence[Report], extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The report file format (`report.json`): online and offline reports with their evidence."""
-    def one(r: Report) -> dict[str, Any]:
-        return {"eoi_id": r.eoi_id, "object_id": r.object_id, "x": r.x, "y": r.y, "z": r.z, "t": r.t,
-                "probability": r.probability, "kind": r.kind, "evidence": r.evidence}
-
-    return {"format": "neusis-reports/1", **(extra or {}), "online": [one(r) for r in online],
-            "offline": [one(r) for r in offline]}
 
 
 def evaluate(streams: Sequence[Stream], modes: Sequence[str] = MODES, base: WorldModelConfig | None = None,

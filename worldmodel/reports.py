@@ -53,3 +53,19 @@ class Report:
             lines.append(f"    frame {o['frame']} t={o['t']:.1f}s: at {o['xyz']} (sd {o['sd_m']} m), {o['color']} "
                          f"{o['type']}, track {o['track_id']}, score {o['score']}")
         return "\n".join(lines)
+
+
+REPORTS_FORMAT = "neusis-reports/1"
+
+
+def report_json(r: Report) -> dict[str, Any]:
+    """One report as JSON."""
+    return {"eoi_id": r.eoi_id, "object_id": r.object_id, "x": r.x, "y": r.y, "z": r.z, "t": r.t,
+            "probability": r.probability, "kind": r.kind, "evidence": r.evidence}
+
+
+def reports_document(online: list[Report] | tuple[Report, ...], offline: list[Report] | tuple[Report, ...],
+                     extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The report file (`report.json` of a run): online and offline reports with their evidence."""
+    return {"format": REPORTS_FORMAT, **(extra or {}), "online": [report_json(r) for r in online],
+            "offline": [report_json(r) for r in offline]}

@@ -1,0 +1,232 @@
+"""`neusis run` (one mission) and `neusis bench` (scenarios x configurations, in parallel processes)."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from mission import EVALUATION_SEEDS, GeneratorRequest, ScenarioError, atomic_write_text, generate_scenario, load_scenario
+from reasoner.clients import LLMSettings
+
+from .perception_eval import parse_seeds
+from .run_config import PRESETS, ConfigError, RunConfig, load_config
+
+
+def _scenario(args: argparse.Namespace) -> Any:
+    if args.scenario:
+        return load_scenario(args.scenario)
+    return generate_scenario(GeneratorRequest(seed=args.seed, weather=args.weather or "clear",
+                                              time_of_day=args.time_of_day or "day"))
+
+
+def _with_llm(config: RunConfig, args: argparse.Namespace) -> RunConfig:
+    if args.llm is None:
+        return config
+    llm = LLMSettings(kind=args.llm, model=args.model, base_url=args.base_url, path=args.model_path,
+                      replay=args.replay)
+    return config.model_copy(update={"llm": llm})
+
+
+def add_run_parsers(sub: argparse._SubParsersAction) -> None:
+    """Add `run` and `bench`."""
+    p = sub.add_parser("run", help="fly one mission in the built-in simulator and write a run directory",
+                       description="Fly a whole mission (GRiD, world model, planner) in the built-in simulator, "
+                                   "offline. The run directory gets scenario.json, config.json, events.jsonl, "
+                                   "report.json, metrics.json, trajectory.png and frames.png.")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--scenario", help="a scenario file")
+    src.add_argument("--seed", type=int, help="generate the scenario of this seed")
+    p.add_argument("--weather", choices=["clear", "fog", "rain", "snow"], help="with --seed")
+    p.add_argument("--time-of-day", choices=["day", "dusk", "night"], help="with --seed")
+    p.add_argument("--config", default="neusis", help=f"preset ({', '.join(PRESETS)}) or a .toml/.json file "
+                                                      "(default neusis)")
+    p.add_argument("--llm", choices=["offline", "mock", "openai", "local", "replay"], default=None,
+                   help="who writes the programs (default: the configuration's, offline)")
+    p.add_argument("--model")
+    p.add_argument("--base-url")
+    p.add_argument("--model-path")
+    p.add_argument("--replay")
+    p.add_argument("--cache-dir", help="program cache folder (else $NEUSIS_CACHE_DIR, else cache/)")
+    p.add_argument("--out", required=True, help="run directory")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
+    p.set_defaults(func=cmd_run)
+
+    b = sub.add_parser("bench", help="run scenarios x configurations and tabulate the paper's columns",
+                       description="Every scenario x configuration as its own `neusis run` process (a crash or a "
+                                   "timeout is recorded and the rest go on); finished runs are skipped, so an "
+                                   "interrupted bench resumes. Writes results.csv and results.md.")
+    src = b.add_mutually_exclusive_group(required=True)
+    src.add_argument("--scenarios", help="a folder of scenario files")
+    src.add_argument("--seeds", type=parse_seeds, help="evaluation seeds, A..B or a,b,c")
+    b.add_argument("--weather", default="clear", help="comma list of weathers, crossed with --seeds (default clear)")
+    b.add_argument("--configs", default="baseline,neusis", help="comma list of presets or files")
+    b.add_argument("--out", required=True)
+    b.add_argument("--workers", type=int, default=1)
+    b.add_argument("--timeout", type=float, default=900.0, help="seconds per run before it is killed")
+    b.add_argument("--cache-dir")
+    b.set_defaults(func=cmd_bench)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .runner import MissionRunner
+
+    try:
+        config = _with_llm(load_config(args.config), args)
+        scenario = _scenario(args)
+    except (ConfigError, ScenarioError, ValueError, OSError) as exc:
+        print(f"neusis: error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    runner = MissionRunner(scenario, config, out, args.cache_dir, progress=None if args.quiet or args.json else sys.stderr)
+    metrics = runner.run()
+    if args.json:
+        print(json.dumps(metrics, indent=2))
+    elif not args.quiet:
+        times = ", ".join("-" if t is None else f"{t:.0f} s" for t in metrics["search_time_s"][:metrics["eois"]])
+        print(f"{metrics['status']}: {sum(metrics['found'].values())}/{metrics['eois']} EOIs found (success "
+              f"{metrics['success_rate']:.2f}), F1 online {metrics['online']['f1']:.2f} / offline "
+              f"{metrics['offline']['f1']:.2f}, search times {times}; {metrics['mission_time_s']:.0f} s simulated in "
+              f"{metrics['wall_s']:.0f} s, {metrics['koz_violations']} KOZ violations")
+        print(f"picture: {out / 'trajectory.png'}  (frames: {out / 'frames.png'}; explain: neusis explain {out})")
+    return 0 if metrics["status"] != "error" else 1
+
+
+# ------------------------------------------------------------------------------------------- bench
+
+def _t95(n: int) -> float:
+    """Two-sided 95 % Student t quantile for n - 1 degrees of freedom."""
+    table = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26, 10: 2.23, 12: 2.18,
+             15: 2.13, 20: 2.09, 25: 2.06, 30: 2.04, 40: 2.02, 60: 2.00, 120: 1.98}
+    df = n - 1
+    if df < 1:
+        return float("nan")
+    best = min((k for k in table if k >= df), default=None)
+    return table[best] if best is not None else 1.96
+
+
+def mean_ci(values: Sequence[float]) -> tuple[float, float, int]:
+    """Mean, 95 % half-width (t), count of the non-missing values."""
+    v = [x for x in values if x is not None and not (isinstance(x, float) and math.isnan(x))]
+    if not v:
+        return float("nan"), float("nan"), 0
+    m = statistics.fmean(v)
+    h = _t95(len(v)) * statistics.stdev(v) / math.sqrt(len(v)) if len(v) > 1 else float("nan")
+    return m, h, len(v)
+
+
+COLUMNS = [("F1 offline", lambda m: 100 * m["offline"]["f1"]), ("F1 online", lambda m: 100 * m["online"]["f1"]),
+           ("success", lambda m: 100 * m["success_rate"])] + [
+    (f"search {i + 1}", (lambda i: lambda m: m["search_time_s"][i])(i)) for i in range(4)] + [
+    ("KOZ violations", lambda m: m["koz_violations"]), ("wall s", lambda m: m["wall_s"])]
+
+
+def _one(cmd: list[str], run_dir: Path, timeout: float) -> dict[str, Any]:
+    run_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    with open(run_dir / "bench.log", "w") as log:
+        try:
+            proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, timeout=timeout)
+            rc = proc.returncode
+        except subprocess.TimeoutExpired:
+            rc = "timeout"
+    metrics_path = run_dir / "metrics.json"
+    if metrics_path.is_file():
+        m = json.loads(metrics_path.read_text())
+        if rc == "timeout":
+            m["status"] = "timeout"
+        return m
+    return {"status": "crash" if rc != "timeout" else "timeout", "returncode": rc, "wall_s": time.perf_counter() - t0}
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    try:
+        configs = [c.strip() for c in args.configs.split(",") if c.strip()]
+        for c in configs:
+            load_config(c)
+    except ConfigError as exc:
+        print(f"neusis: error: {exc}", file=sys.stderr)
+        return 2
+    jobs: list[tuple[str, str, list[str]]] = []  # (scenario label, config, source args)
+    if args.scenarios:
+        files = sorted(Path(args.scenarios).glob("*.json"))
+        if not files:
+            print(f"neusis: error: no scenario files in {args.scenarios}", file=sys.stderr)
+            return 2
+        sources = [(f.stem, ["--scenario", str(f.resolve())]) for f in files]
+    else:
+        bad = [s for s in args.seeds if s not in EVALUATION_SEEDS]
+        if bad:
+            print(f"neusis: error: {bad} are not evaluation seeds", file=sys.stderr)
+            return 2
+        sources = [(f"{s}-{w}", ["--seed", str(s), "--weather", w]) for s in args.seeds
+                   for w in args.weather.split(",")]
+    out = Path(args.out)
+    for label, src in sources:
+        for c in configs:
+            jobs.append((label, c, src))
+    exe = [sys.executable, "-m", "neusis.cli"]
+
+    def work(job: tuple[str, str, list[str]]) -> dict[str, Any]:
+        label, c, src = job
+        run_dir = out / "runs" / Path(c).stem / label
+        done = run_dir / "metrics.json"
+        if done.is_file():
+            m = json.loads(done.read_text())
+            if m.get("status") in ("time_limit", "all_reported"):
+                return {**m, "scenario": label, "config_name": c, "resumed": True}
+        cmd = [*exe, "run", *src, "--config", c, "--out", str(run_dir), "--quiet"]
+        if args.cache_dir:
+            cmd += ["--cache-dir", args.cache_dir]
+        m = _one(cmd, run_dir, args.timeout)
+        print(f"bench: {c} on {label}: {m.get('status')} (success {m.get('success_rate', float('nan')):.2f}, "
+              f"{m.get('wall_s', 0):.0f} s)", file=sys.stderr, flush=True)
+        return {**m, "scenario": label, "config_name": c}
+
+    t0 = time.perf_counter()
+    env_workers = max(1, args.workers)
+    with ThreadPoolExecutor(env_workers) as pool:
+        results = list(pool.map(work, jobs))
+    write_bench(results, configs, out)
+    print((out / "results.md").read_text())
+    print(f"bench: {len(results)} runs in {time.perf_counter() - t0:.0f} s; {out / 'results.csv'}, {out / 'results.md'}")
+    return 0
+
+
+def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path) -> None:
+    """results.csv (one row per run) and results.md (mean and 95 % interval per configuration)."""
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["config", "scenario", "status", *[name for name, _ in COLUMNS]])
+    for r in results:
+        ok = r.get("status") in ("time_limit", "all_reported", "interrupted")
+        w.writerow([r["config_name"], r["scenario"], r.get("status"),
+                    *[(f"{f(r):.3f}" if ok and f(r) is not None else "") for _, f in COLUMNS]])
+    atomic_write_text(out / "results.csv", buf.getvalue())
+    lines = ["| config | runs | " + " | ".join(name for name, _ in COLUMNS) + " |",
+             "|---|---|" + "---|" * len(COLUMNS)]
+    for c in configs:
+        rows = [r for r in results if r["config_name"] == c]
+        good = [r for r in rows if r.get("status") in ("time_limit", "all_reported", "interrupted")]
+        cells = []
+        for _, f in COLUMNS:
+            m, h, n = mean_ci([f(r) for r in good])
+            cells.append("-" if n == 0 else f"{m:.1f} ± {h:.1f}" + (f" (n={n})" if n != len(good) else "")
+                         if not math.isnan(h) else f"{m:.1f}")
+        failed = len(rows) - len(good)
+        lines.append(f"| {c} | {len(good)}{f' (+{failed} failed)' if failed else ''} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append("Mean ± 95 % interval (t) over runs; search times over the runs that found that many EOIs (n).")
+    atomic_write_text(out / "results.md", "\n".join(lines) + "\n")

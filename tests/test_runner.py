@@ -1,0 +1,162 @@
+"""The mission runner (`neusis run`), its configurations, and `neusis bench`."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mission import GeneratorRequest, generate_scenario, save_scenario
+from neusis.cli import main
+from neusis.run_cli import mean_ci, write_bench
+from neusis.run_config import PRESETS, ConfigError, RunConfig, load_config
+from neusis.runner import MissionRunner
+
+
+def short(seed: int = 50000, limit_s: float = 12.0):
+    s = generate_scenario(GeneratorRequest(seed=seed))
+    return s.model_copy(update={"mission": s.mission.model_copy(update={"time_limit_s": limit_s})})
+
+
+# ----------------------------------------------------------------------------------------- configs
+
+def test_presets_are_the_papers_rows() -> None:
+    b, n = PRESETS["baseline"], PRESETS["neusis"]
+    assert (b.perception, b.projection, b.tracking, b.world_model, b.planner) == ("weak", "bbox_center", False, "off",
+                                                                                   "lawnmower")
+    assert (n.perception, n.projection, n.tracking, n.world_model) == ("default", "pointcloud", True, "bayesian")
+    assert b.tool_config().backends["find"] == "classical" and b.tool_config().backends["track"] == "none"
+    assert b.worldmodel_config().mode == "none" and n.worldmodel_config().mode == "bayesian"
+    assert PRESETS["oracle"].tool_config().options["find/oracle"] == {"report_radius_m": 25.0}
+
+
+def test_config_files_toml_and_json_with_a_preset_base(tmp_path: Path) -> None:
+    (tmp_path / "mine.toml").write_text('preset = "baseline"\ncamera_hz = 4.0\n[worldmodel]\nreport_threshold = 0.8\n')
+    c = load_config(str(tmp_path / "mine.toml"))
+    assert c.name == "mine" and c.perception == "weak" and c.camera_hz == 4.0 and c.worldmodel.report_threshold == 0.8
+    (tmp_path / "j.json").write_text(json.dumps({"world_model": "naive"}))
+    assert load_config(str(tmp_path / "j.json")).world_model == "naive"
+    (tmp_path / "bad.toml").write_text('camera_hz = "fast"\n')
+    with pytest.raises(ConfigError, match="bad.toml: camera_hz"):
+        load_config(str(tmp_path / "bad.toml"))
+    (tmp_path / "typo.toml").write_text('perceptoin = "weak"\n')
+    with pytest.raises(ConfigError, match="perceptoin"):
+        load_config(str(tmp_path / "typo.toml"))
+    with pytest.raises(ConfigError, match="unknown configuration 'nope'"):
+        load_config("nope")
+
+
+# ------------------------------------------------------------------------------------------ runner
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    out = tmp_path_factory.mktemp("run")
+    metrics = MissionRunner(short(), PRESETS["neusis"], out, cache_dir=str(out / "cache")).run()
+    return out, metrics
+
+
+def test_a_run_leaves_every_file(run_dir) -> None:
+    out, metrics = run_dir
+    for name in ("scenario.json", "config.json", "events.jsonl", "report.json", "metrics.json", "trajectory.png",
+                 "frames.png"):
+        assert (out / name).is_file(), name
+    assert metrics["status"] in ("time_limit", "all_reported") and metrics["frames"] >= 20
+    assert json.loads((out / "metrics.json").read_text()) == metrics
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    kinds = {e["event"] for e in events}
+    assert {"program", "start", "plan", "frame", "end"} <= kinds
+    assert [e["t"] for e in events if e["event"] == "frame"][:3] == [0.5, 1.0, 1.5]  # 2 Hz of simulated time
+    report = json.loads((out / "report.json").read_text())
+    assert report["format"] == "neusis-reports/1" and isinstance(report["offline"], list)
+    assert metrics["koz_violations"] == 0 and metrics["path_length_m"] > 30
+    assert set(metrics["component_share"]) == {"render", "tools", "sandbox", "world_model", "planning"}
+    assert abs(sum(metrics["component_share"].values()) - 1) < 0.01
+
+
+def test_stopping_a_run_still_leaves_final_files(tmp_path: Path) -> None:
+    ticks = {"n": 0}
+
+    def stop() -> bool:
+        ticks["n"] += 1
+        return ticks["n"] > 6
+
+    metrics = MissionRunner(short(limit_s=300), PRESETS["baseline"], tmp_path, cache_dir=str(tmp_path / "c"),
+                            should_stop=stop).run()
+    assert metrics["status"] == "interrupted" and metrics["mission_time_s"] <= 4.0
+    assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "interrupted"
+    assert json.loads((tmp_path / "report.json").read_text())["format"] == "neusis-reports/1"
+    last = (tmp_path / "events.jsonl").read_text().splitlines()[-1]
+    assert json.loads(last)["event"] == "end"
+
+
+@pytest.mark.slow
+def test_sigterm_on_the_cli_leaves_valid_files(tmp_path: Path) -> None:
+    scen = tmp_path / "s.json"
+    save_scenario(short(limit_s=300), scen)
+    proc = subprocess.Popen([sys.executable, "-m", "neusis.cli", "run", "--scenario", str(scen), "--config", "baseline",
+                             "--out", str(tmp_path / "run"), "--quiet", "--cache-dir", str(tmp_path / "c")])
+    deadline = time.time() + 120
+    while time.time() < deadline and not (tmp_path / "run" / "events.jsonl").is_file():
+        time.sleep(0.2)
+    while time.time() < deadline:
+        text = (tmp_path / "run" / "events.jsonl").read_text()
+        if text.count('"event": "frame"') >= 3:
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(60) == 0
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["status"] == "interrupted" and metrics["frames"] >= 3
+    assert (tmp_path / "run" / "trajectory.png").is_file()
+
+
+def test_cli_run_prints_a_summary_and_the_picture(tmp_path: Path, capsys) -> None:
+    scen = tmp_path / "s.json"
+    save_scenario(short(limit_s=5), scen)
+    assert main(["run", "--scenario", str(scen), "--config", "baseline", "--out", str(tmp_path / "r"),
+                 "--cache-dir", str(tmp_path / "c")]) == 0
+    out = capsys.readouterr().out
+    assert "EOIs found" in out and "trajectory.png" in out
+    assert main(["run", "--seed", "50000", "--config", "nope", "--out", str(tmp_path / "x")]) == 2
+
+
+# ------------------------------------------------------------------------------------------ bench
+
+def test_mean_and_interval() -> None:
+    m, h, n = mean_ci([1.0, 2.0, 3.0, None])
+    assert (m, n) == (2.0, 3) and h == pytest.approx(4.30 * 1.0 / 3 ** 0.5)
+    assert mean_ci([])[2] == 0
+
+
+def test_bench_tables_have_the_papers_columns(tmp_path: Path) -> None:
+    base = {"offline": {"f1": 0.5}, "online": {"f1": 0.25}, "success_rate": 0.5, "search_time_s": [10.0, None, None, None],
+            "koz_violations": 0, "wall_s": 30.0, "status": "time_limit"}
+    results = [{**base, "config_name": "baseline", "scenario": f"s{i}"} for i in range(3)]
+    results.append({"status": "crash", "config_name": "baseline", "scenario": "s3"})
+    write_bench(results, ["baseline"], tmp_path)
+    md = (tmp_path / "results.md").read_text()
+    assert "| baseline | 3 (+1 failed) | 50.0 ± 0.0 | 25.0 ± 0.0 | 50.0 ± 0.0 | 10.0 ± 0.0 | - |" in md
+    rows = (tmp_path / "results.csv").read_text().splitlines()
+    assert rows[0].startswith("config,scenario,status,F1 offline,F1 online,success") and len(rows) == 5
+
+
+@pytest.mark.slow
+def test_bench_runs_isolated_and_resumes(tmp_path: Path, capsys) -> None:
+    scen = tmp_path / "scen"
+    scen.mkdir()
+    save_scenario(short(limit_s=4), scen / "a.json")
+    (scen / "broken.json").write_text("{not json")
+    args = ["bench", "--scenarios", str(scen), "--configs", "baseline", "--out", str(tmp_path / "b"),
+            "--cache-dir", str(tmp_path / "c")]
+    assert main(args) == 0
+    first = (tmp_path / "b" / "results.csv").read_text()
+    assert ",a,time_limit," in first or ",a,all_reported," in first
+    assert ",broken,crash," in first
+    t0 = time.perf_counter()
+    assert main(args) == 0  # resumes: the finished run is not flown again
+    assert time.perf_counter() - t0 < 30
