@@ -123,8 +123,7 @@ class WorldModel:
             rules: list[str] = []
             if self.config.mode != "none":
                 refined, results = apply_rules(point, self.knowledge, DEFAULT_RULES)
-                rules = [f"{r.rule}: {r.action}{' (' + r.reason + ')' if r.reason and r.action != 'keep' else ''}"
-                         for r in results if r.action != "keep"]
+                rules = [f"{r.rule}: {r.action}" for r in results if r.action != "keep"]
                 self.trace.append({"frame": obs.frame_index, "box": [round(v, 1) for v in obs.detection.box],
                                    "rules": [(r.rule, r.action, r.reason) for r in results]})
                 if refined is None:
@@ -222,7 +221,7 @@ class WorldModel:
     def _evidence(self, obj: WorldObject, terms: dict[str, Any]) -> dict[str, Any]:
         return {**terms, "colors": obj.colors.probs, "types": obj.types.probs, "frames": list(obj.frames),
                 "n_observations": obj.n, "track_ids": sorted(obj.track_ids), "position_sd_m": obj.sd_m(),
-                "covariance": obj.covariance.round(4).tolist(), "rules": sorted(set(obj.rules)),
+                "covariance": obj.covariance.round(4).tolist(), "rules": {r: obj.rules.count(r) for r in sorted(set(obj.rules))},
                 "observations": obj.seen[-20:], "mode": self.config.mode}
 
     def _report(self, eoi: str, obj: WorldObject, p: float, terms: dict[str, Any], kind: str) -> Report:

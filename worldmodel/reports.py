@@ -48,7 +48,9 @@ class Report:
         if e.get("covariance"):
             lines.append(f"  filter state: covariance {e['covariance']} ({e.get('mode', '')} mode)")
         if e.get("rules"):
-            lines.append(f"  world reasoning: {e['rules']}")
+            rules = e["rules"]
+            text = ", ".join(f"{k} x{v}" for k, v in rules.items()) if isinstance(rules, dict) else str(rules)
+            lines.append(f"  world reasoning (observations changed): {text}")
         for o in e.get("observations", [])[-8:]:
             lines.append(f"    frame {o['frame']} t={o['t']:.1f}s: at {o['xyz']} (sd {o['sd_m']} m), {o['color']} "
                          f"{o['type']}, track {o['track_id']}, score {o['score']}")
