@@ -223,8 +223,8 @@ def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path
         cells = []
         for _, f in COLUMNS:
             m, h, n = mean_ci([f(r) for r in good])
-            cells.append("-" if n == 0 else f"{m:.1f} ± {h:.1f}" + (f" (n={n})" if n != len(good) else "")
-                         if not math.isnan(h) else f"{m:.1f}")
+            count = f" (n={n})" if n != len(good) else ""
+            cells.append("-" if n == 0 else (f"{m:.1f} ± {h:.1f}" if not math.isnan(h) else f"{m:.1f}") + count)
         failed = len(rows) - len(good)
         lines.append(f"| {c} | {len(good)}{f' (+{failed} failed)' if failed else ''} | " + " | ".join(cells) + " |")
     lines.append("")

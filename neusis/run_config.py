@@ -44,6 +44,7 @@ class RunConfig(BaseModel):
     swath_overlap: float = Field(0.1, ge=0, lt=1)
     oracle_radius_m: float = Field(25.0, gt=0, description="oracle perception reports cars within this range")
     seed: int = Field(0, ge=0, description="planner randomness (the baseline's AOI order)")
+    stop_when_all_reported: bool = Field(True, description="end the mission once every EOI has a report")
     width: int = Field(320, ge=64, le=1920)
     height: int = Field(240, ge=48, le=1080)
     sandbox: SandboxConfig = SandboxConfig()

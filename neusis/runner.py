@@ -248,7 +248,7 @@ class MissionRunner:
                 if reports:
                     self._write_reports(wm, wm.online, [])
                 sheet.offer(frame, fo, reports, wm)
-                if {r.eoi_id for r in wm.online} >= {e.id for e in m.eois}:
+                if c.stop_when_all_reported and {r.eoi_id for r in wm.online} >= {e.id for e in m.eois}:
                     status = "all_reported"
                     break
                 if step.idle:

@@ -104,6 +104,7 @@ class WorldModel:
         self._reported: dict[str, Report] = {}
         self.trace: list[dict[str, Any]] = []
         self.t = 0.0
+        self._matches: dict[tuple[int, str], tuple[float, dict[str, Any]]] = {}  # valid until the object changes
 
     # ------------------------------------------------------------------------------- updates
     @property
@@ -117,7 +118,10 @@ class WorldModel:
             self.coverage.mark(coverage_cells)
         if not self.accumulating:  # no accumulation: only this frame's observations count
             self.objects = {}
+            self._matches = {}
         used: set[int] = set()
+        ids = np.array(list(self.objects), dtype=np.int64)
+        positions = np.array([o.position[:2] for o in self.objects.values()]).reshape(-1, 2)
         for obs in sorted(frame_obs.observations, key=lambda o: -o.detection.score):
             point = obs.point
             rules: list[str] = []
@@ -129,7 +133,7 @@ class WorldModel:
                 if refined is None:
                     continue
                 point = refined
-            target = self._associate(obs, point.xyz, point.cov, used) if self.accumulating else None
+            target = self._associate(obs, point.xyz, point.cov, used, ids, positions) if self.accumulating else None
             if target is None:
                 target = self._new_object(obs, point.xyz, point.cov)
             else:
@@ -152,6 +156,8 @@ class WorldModel:
 
     def _observe_attributes(self, obj: WorldObject, obs: Observation, z: np.ndarray | None = None,
                             R: np.ndarray | None = None) -> None:
+        for eoi in self.descriptions:
+            self._matches.pop((obj.id, eoi), None)
         obj.seen.append({"frame": obs.frame_index, "t": obs.t,
                          "xyz": [round(float(v), 2) for v in (obs.point.xyz if z is None else z)],
                          "sd_m": round(float(np.sqrt(np.trace((obs.point.cov if R is None else R)[:2, :2]) / 2)), 2),
@@ -178,16 +184,17 @@ class WorldModel:
         d = float(np.linalg.norm(obj.position[:2] - z[:2]))
         return d if d <= self.config.naive_gate_m else None
 
-    def _associate(self, obs: Observation, z: np.ndarray, R: np.ndarray, used: set[int]) -> WorldObject | None:
+    def _associate(self, obs: Observation, z: np.ndarray, R: np.ndarray, used: set[int], ids: np.ndarray,
+                   positions: np.ndarray) -> WorldObject | None:
         if obs.track_id is not None and obs.track_id in self._by_track:
             obj = self.objects.get(self._by_track[obs.track_id])
             if obj is not None and obj.id not in used and self._gate(obj, z, R, obs.t) is not None:
                 return obj
         best, best_d = None, math.inf
-        for obj in self.objects.values():
+        near = ids[np.linalg.norm(positions - z[:2], axis=1) <= 25.0] if len(ids) else ids  # cheap pre-filter
+        for oid in near.tolist():
+            obj = self.objects[oid]
             if obj.id in used:
-                continue
-            if float(np.linalg.norm(obj.position[:2] - z[:2])) > 25.0:  # cheap pre-filter
                 continue
             d = self._gate(obj, z, R, obs.t)
             if d is not None and d < best_d:
@@ -208,6 +215,13 @@ class WorldModel:
     # ------------------------------------------------------------------------------- matching
     def match(self, obj: WorldObject, eoi_id: str) -> tuple[float, dict[str, Any]]:
         """P(object matches EOI) = P(attributes satisfy the formula) x P(inside an AOI the EOI may be in)."""
+        key = (obj.id, eoi_id)
+        hit = self._matches.get(key)
+        if hit is None:
+            hit = self._matches[key] = self._match(obj, eoi_id)
+        return hit
+
+    def _match(self, obj: WorldObject, eoi_id: str) -> tuple[float, dict[str, Any]]:
         d = self.descriptions[eoi_id]
         p_attr = d.match_probability(obj.colors.probs, obj.types.probs)
         allowed = self.knowledge.aois_for(eoi_id)
