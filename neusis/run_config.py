@@ -7,11 +7,16 @@ JSON file (`neusis run --config my.toml`), with any field of `RunConfig`.
 from __future__ import annotations
 
 import json
-import tomllib
+import sys
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10
+    import tomli as tomllib
 
 from reasoner.clients import LLMSettings
 from reasoner.sandbox import SandboxConfig

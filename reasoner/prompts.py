@@ -17,6 +17,18 @@ SYSTEM, USER, EXAMPLES = "program_system.txt", "program_user.txt", "examples"
 _PLACEHOLDERS = {SYSTEM: {"api"}, USER: {"examples", "description", "formula", "template"}}
 
 
+def _placeholders(text: str) -> tuple[set[str], bool]:
+    """The `$name` / `${name}` placeholders of a template, and whether every `$` is one (or `$$`)."""
+    found, valid = set(), True
+    for m in string.Template.pattern.finditer(text):
+        name = m.group("named") or m.group("braced")
+        if name:
+            found.add(name)
+        elif m.group("invalid") is not None:
+            valid = False
+    return found, valid
+
+
 class PromptError(ValueError):
     """A template is missing, has an unknown placeholder, or lacks a value for one."""
 
@@ -48,11 +60,8 @@ class PromptSet:
             if not path.is_file():
                 raise PromptError(f"prompt template {path} does not exist")
             text = path.read_text(encoding="utf-8")
-            try:
-                found = set(string.Template(text).get_identifiers())
-            except ValueError as exc:
-                raise PromptError(f"{path}: bad placeholder ({exc})") from exc
-            if not string.Template(text).is_valid():
+            found, valid = _placeholders(text)
+            if not valid:
                 raise PromptError(f"{path}: a '$' that is not a placeholder (write '$$')")
             unknown, missing = found - wanted, wanted - found
             if unknown or missing:
