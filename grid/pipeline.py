@@ -72,6 +72,7 @@ class Grid:
             if ferr is not None:
                 raise RuntimeError(f"the fallback program for {e.eoi_id} does not load: {ferr}")
         self.frames = 0
+        self._track_ids: dict[tuple[str, str, int, int], int] = {}  # (eoi, program, worker generation, id) -> id
 
     @staticmethod
     def _key(eoi_id: str, program: Program) -> str:
@@ -127,18 +128,28 @@ class Grid:
             again = self.sandbox.run_frame(frame, [(self._key(i, self.eois[i].fallback), self.eois[i].query)
                                                    for i in switched], same_frame=True)
             for i, r in zip(switched, again):
-                results[i] = r
+                seconds = results[i].seconds + r.seconds  # the failed program's tool time counts too
+                results[i] = ExecResult(r.candidates, r.error, seconds, r.prints, r.calls)
                 if r.error is not None:
                     errors[i] = r.error
         obs = self._merge(frame, {i: r.candidates for i, r in results.items() if r.error is None})
         return FrameObservations(frame.index, frame.t, frame.camera, frame.pose, obs, errors, tuple(switched),
                                  time.perf_counter() - t0, {i: r.seconds for i, r in results.items()})
 
+    def _global_track(self, eoi: str, c: Candidate) -> Candidate:
+        """The candidate with its track id made unique across programs, fallbacks and worker restarts
+        (each program's tracker counts from 1)."""
+        if c.track_id is None:
+            return c
+        key = (eoi, self.active(eoi).digest, self.sandbox.restarts, c.track_id)
+        gid = self._track_ids.setdefault(key, len(self._track_ids) + 1)
+        return Candidate(c.detection, c.point, c.colors, c.types, gid)
+
     def _merge(self, frame: Frame, found: Mapping[str, Sequence[Candidate]]) -> tuple[Observation, ...]:
         by_det: dict[Detection, list[tuple[str, Candidate]]] = {}
         for eoi, cands in found.items():
             for c in cands:
-                by_det.setdefault(c.detection, []).append((eoi, c))
+                by_det.setdefault(c.detection, []).append((eoi, self._global_track(eoi, c)))
         out = []
         for det, items in by_det.items():
             first = items[0][1]

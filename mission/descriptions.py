@@ -221,7 +221,8 @@ class Description:
         missing from a distribution get probability 0, and each distribution is renormalised."""
         pc = _distribution(colors, CAR_COLORS, "colour")
         pt = _distribution(types, CAR_TYPES, "type")
-        return float(sum(pc[c] * pt[t] for c in CAR_COLORS for t in CAR_TYPES if pc[c] and pt[t] and self.holds(c, t)))
+        total = sum(pc[c] * pt[t] for c in CAR_COLORS for t in CAR_TYPES if pc[c] and pt[t] and self.holds(c, t))
+        return float(min(1.0, max(0.0, total)))  # rounding can put a sure match a hair above 1
 
 
 def _distribution(p: Mapping[str, float] | None, labels: tuple[str, ...], what: str) -> dict[str, float]:

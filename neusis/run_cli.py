@@ -95,11 +95,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(metrics, indent=2))
     elif not args.quiet:
-        times = ", ".join("-" if t is None else f"{t:.0f} s" for t in metrics["search_time_s"][:metrics["eois"]])
-        print(f"{metrics['status']}: {sum(metrics['found'].values())}/{metrics['eois']} EOIs found (success "
-              f"{metrics['success_rate']:.2f}), F1 online {metrics['online']['f1']:.2f} / offline "
-              f"{metrics['offline']['f1']:.2f}, search times {times}; {metrics['mission_time_s']:.0f} s simulated in "
-              f"{metrics['wall_s']:.0f} s, {metrics['koz_violations']} KOZ violations")
+        tail = (f"{metrics['mission_time_s']:.0f} s simulated in {metrics['wall_s']:.0f} s, "
+                f"{metrics['koz_violations']} KOZ violations")
+        if metrics.get("scored"):
+            times = ", ".join("-" if t is None else f"{t:.0f} s" for t in metrics["search_time_s"][:metrics["eois"]])
+            print(f"{metrics['status']}: {sum(metrics['found'].values())}/{metrics['eois']} EOIs found (success "
+                  f"{metrics['success_rate']:.2f}), F1 online {metrics['online']['f1']:.2f} / offline "
+                  f"{metrics['offline']['f1']:.2f}, search times {times}; {tail}")
+        else:
+            print(f"{metrics['status']}: not scored (the scenario has no ground truth for every EOI); {tail}")
         print(f"picture: {out / 'trajectory.png'}  (frames: {out / 'frames.png'}; explain: neusis explain {out})")
     return 0 if metrics["status"] != "error" else 1
 
@@ -113,8 +117,8 @@ def _t95(n: int) -> float:
     df = n - 1
     if df < 1:
         return float("nan")
-    best = min((k for k in table if k >= df), default=None)
-    return table[best] if best is not None else 1.96
+    below = max(k for k in table if k <= df)  # the nearest smaller df: a (slightly) wider, never narrower, interval
+    return table[below] if df <= 120 else 1.96
 
 
 def mean_ci(values: Sequence[float]) -> tuple[float, float, int]:
@@ -133,16 +137,28 @@ COLUMNS = [("F1 offline", lambda m: 100 * m["offline"]["f1"]), ("F1 online", lam
     ("KOZ violations", lambda m: m["koz_violations"]), ("wall s", lambda m: m["wall_s"])]
 
 
+#: Statuses of a mission that ran to its end (interrupted, error, crash and timeout runs are not averaged).
+COMPLETE = ("time_limit", "all_reported")
+
+
 def _one(cmd: list[str], run_dir: Path, timeout: float) -> dict[str, Any]:
     run_dir.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    with open(run_dir / "bench.log", "w") as log:
-        try:
-            proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, timeout=timeout)
-            rc = proc.returncode
-        except subprocess.TimeoutExpired:
-            rc = "timeout"
     metrics_path = run_dir / "metrics.json"
+    metrics_path.unlink(missing_ok=True)  # a stale file must never stand in for this attempt
+    t0 = time.perf_counter()
+    rc: int | str
+    with open(run_dir / "bench.log", "w") as log:
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+        try:
+            rc = proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.terminate()  # SIGTERM: the runner writes its final files
+            try:
+                proc.wait(30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            rc = "timeout"
     if metrics_path.is_file():
         m = json.loads(metrics_path.read_text())
         if rc == "timeout":
@@ -174,8 +190,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
         sources = [(f"{s}-{w}", ["--seed", str(s), "--weather", w]) for s in args.seeds
                    for w in args.weather.split(",")]
     out = Path(args.out)
+    seen: set[tuple[str, str]] = set()
     for label, src in sources:
         for c in configs:
+            where = (Path(c).stem, label)
+            if where in seen:
+                print(f"neusis: error: two runs would share the directory runs/{where[0]}/{where[1]} (a repeated "
+                      f"seed or two configurations with the same name)", file=sys.stderr)
+                return 2
+            seen.add(where)
             jobs.append((label, c, src))
     exe = [sys.executable, "-m", "neusis.cli"]
 
@@ -185,7 +208,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         done = run_dir / "metrics.json"
         if done.is_file():
             m = json.loads(done.read_text())
-            if m.get("status") in ("time_limit", "all_reported"):
+            if m.get("status") in COMPLETE:
                 return {**m, "scenario": label, "config_name": c, "resumed": True}
         cmd = [*exe, "run", *src, "--config", c, "--out", str(run_dir), "--quiet"]
         if args.cache_dir:
@@ -196,9 +219,18 @@ def cmd_bench(args: argparse.Namespace) -> int:
         return {**m, "scenario": label, "config_name": c}
 
     t0 = time.perf_counter()
-    env_workers = max(1, args.workers)
-    with ThreadPoolExecutor(env_workers) as pool:
-        results = list(pool.map(work, jobs))
+    pool = ThreadPoolExecutor(max(1, args.workers))
+    futures = [pool.submit(work, j) for j in jobs]
+    try:
+        results = [f.result() for f in futures]
+    except KeyboardInterrupt:
+        pool.shutdown(wait=True, cancel_futures=True)  # running children got the signal too and end cleanly
+        results = [f.result() for f in futures if f.done() and not f.cancelled() and f.exception() is None]
+        write_bench(results, configs, out)
+        print(f"bench: interrupted after {len(results)} of {len(jobs)} runs; rerun the same command to resume",
+              file=sys.stderr)
+        return 130
+    pool.shutdown()
     write_bench(results, configs, out)
     print((out / "results.md").read_text())
     print(f"bench: {len(results)} runs in {time.perf_counter() - t0:.0f} s; {out / 'results.csv'}, {out / 'results.md'}")
@@ -211,7 +243,7 @@ def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path
     w = csv.writer(buf)
     w.writerow(["config", "scenario", "status", *[name for name, _ in COLUMNS]])
     for r in results:
-        ok = r.get("status") in ("time_limit", "all_reported", "interrupted")
+        ok = r.get("status") in COMPLETE and r.get("scored", True)
         w.writerow([r["config_name"], r["scenario"], r.get("status"),
                     *[(f"{f(r):.3f}" if ok and f(r) is not None else "") for _, f in COLUMNS]])
     atomic_write_text(out / "results.csv", buf.getvalue())
@@ -219,7 +251,7 @@ def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path
              "|---|---|" + "---|" * len(COLUMNS)]
     for c in configs:
         rows = [r for r in results if r["config_name"] == c]
-        good = [r for r in rows if r.get("status") in ("time_limit", "all_reported", "interrupted")]
+        good = [r for r in rows if r.get("status") in COMPLETE and r.get("scored", True)]
         cells = []
         for _, f in COLUMNS:
             m, h, n = mean_ci([f(r) for r in good])

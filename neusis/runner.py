@@ -150,6 +150,8 @@ class MissionRunner:
         old = {}
 
         def handler(signum: int, _frame: Any) -> None:
+            if self._stop_reason is not None:  # a second signal: stop now, even in the middle of a step
+                raise KeyboardInterrupt
             self._stop_reason = signal.Signals(signum).name
 
         for s in (signal.SIGINT, signal.SIGTERM):
@@ -184,6 +186,7 @@ class MissionRunner:
         sheet = _Sheet(every_s=max(m.time_limit_s / 12, 1.0))
         status = "running"
         error: str | None = None
+        loop_s = [0.0]  # wall time of the mission loop alone (frames/s)
         try:
             t0 = time.perf_counter()
             frame = sim.reset(self.scenario)
@@ -211,6 +214,7 @@ class MissionRunner:
             pose = sim.pose()
             path_xy.append((pose.x, pose.y))
             dt = 1.0 / c.camera_hz
+            loop_start = time.perf_counter()
             events.write("start", 0.0, eois=[e.id for e in m.eois], config=c.name, plan_waypoints=len(plan.waypoints))
             while sim.time_s + 1e-9 < m.time_limit_s and not self._stopped():
                 t0 = time.perf_counter()
@@ -256,29 +260,34 @@ class MissionRunner:
                     plan = self._command(sim, planner, events, (step.pose.x, step.pose.y))
                     timer.add("planning", time.perf_counter() - t0)
                 self._progress(sim.time_s, m.time_limit_s, wm, wall0)
+                loop_s[0] = time.perf_counter() - loop_start
             if status == "running":
                 status = "interrupted" if self._stop_reason else "time_limit"
         except Exception as exc:  # noqa: BLE001 - the run directory must say what happened
             status, error = "error", f"{type(exc).__name__}: {exc}"
             events.write("error", _time(sim), error=error)
+        except KeyboardInterrupt:
+            status = "interrupted"
         finally:
-            for s, h in old_signals.items():
-                signal.signal(s, h)
-            if self.progress:
-                self.progress.write("\n")
-            t_end = _time(sim)
-            offline = wm.offline_reports() if wm is not None else []
-            online = list(wm.online) if wm is not None else []
-            self._write_reports(wm, online, offline)
-            metrics = self._metrics(online, offline, status, error, t_end, frames, path_len, koz_entries, collisions,
-                                    timer, time.perf_counter() - wall0)
-            atomic_write_text(self.out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
-            events.write("end", t_end, status=status, reason=self._stop_reason, error=error)
-            events.close()
-            self._pictures(path_xy, online, offline, sheet, metrics)
-            if sandbox is not None:
-                sandbox.close()
-            sim.close()
+            try:
+                for s, h in old_signals.items():
+                    signal.signal(s, h)
+                if self.progress:
+                    self.progress.write("\n")
+                t_end = _time(sim)
+                offline = wm.offline_reports() if wm is not None else []
+                online = list(wm.online) if wm is not None else []
+                self._write_reports(wm, online, offline)
+                metrics = self._metrics(online, offline, status, error, t_end, frames, path_len, koz_entries,
+                                        collisions, timer, time.perf_counter() - wall0, loop_s[0])
+                atomic_write_text(self.out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+                events.write("end", t_end, status=status, reason=self._stop_reason, error=error)
+                events.close()
+                self._pictures(path_xy, online, offline, sheet, metrics)
+            finally:
+                if sandbox is not None:
+                    sandbox.close()
+                sim.close()
         return metrics
 
     # ------------------------------------------------------------------------------- helpers
@@ -321,27 +330,32 @@ class MissionRunner:
 
     def _metrics(self, online: list[Report], offline: list[Report], status: str, error: str | None, t_end: float,
                  frames: int, path_len: float, koz: list[dict[str, Any]], collisions: int, timer: _Timer,
-                 wall: float) -> dict[str, Any]:
+                 wall: float, loop_s: float) -> dict[str, Any]:
+        n = len(self.scenario.mission.eois)
+        total = sum(timer.seconds.values())
+        base = {"format": "neusis-metrics/1", "status": status, "error": error, "config": self.config.name,
+                "scenario_seed": self.scenario.world.seed, "weather": self.scenario.world.weather,
+                "time_of_day": self.scenario.world.time_of_day, "eois": n, "mission_time_s": round(t_end, 2),
+                "frames": frames, "path_length_m": round(path_len, 1), "koz_violations": len(koz), "koz_entries": koz,
+                "collisions": collisions, "wall_s": round(wall, 2),
+                "frames_per_s": round(frames / loop_s, 2) if loop_s > 0 else 0.0,
+                "component_s": {k: round(v, 2) for k, v in timer.seconds.items()},
+                "component_share": {k: round(v / total, 3) if total else 0.0 for k, v in timer.seconds.items()}}
+        if any(e.id not in self.scenario.truth for e in self.scenario.mission.eois):
+            return {**base, "scored": False, "success_rate": None, "online": None, "offline": None,
+                    "search_time_s": [None] * max(4, n), "found": None}
         on = score_reports(self.scenario, [r.to_eoi_report() for r in online])
         off = score_reports(self.scenario, [r.to_eoi_report() for r in offline])
         times = on.search_times()
-        n = len(self.scenario.mission.eois)
-        total = sum(timer.seconds.values())
         return {
-            "format": "neusis-metrics/1", "status": status, "error": error, "config": self.config.name,
-            "scenario_seed": self.scenario.world.seed, "weather": self.scenario.world.weather,
-            "time_of_day": self.scenario.world.time_of_day, "eois": n,
+            **base, "scored": True,
             "success_rate": on.success_rate,
             "online": {"precision": on.precision, "recall": on.recall, "f1": on.f1, "reports": on.n_reports,
                        "correct": on.n_correct_reports},
             "offline": {"precision": off.precision, "recall": off.recall, "f1": off.f1, "reports": off.n_reports,
                         "correct": off.n_correct_reports, "success_rate": off.success_rate},
-            "search_time_s": [times[i] if i < len(times) else None for i in range(4)],
-            "found": on.found, "mission_time_s": round(t_end, 2), "frames": frames,
-            "path_length_m": round(path_len, 1), "koz_violations": len(koz), "koz_entries": koz,
-            "collisions": collisions, "wall_s": round(wall, 2), "frames_per_s": round(frames / wall, 2) if wall else 0.0,
-            "component_s": {k: round(v, 2) for k, v in timer.seconds.items()},
-            "component_share": {k: round(v / total, 3) if total else 0.0 for k, v in timer.seconds.items()},
+            "search_time_s": [times[i] if i < len(times) else None for i in range(max(4, n))],
+            "found": on.found,
         }
 
     def _pictures(self, path_xy: list[tuple[float, float]], online: list[Report], offline: list[Report],
@@ -362,11 +376,12 @@ class MissionRunner:
                     ax.plot(r.x, r.y, marker="*", ms=13, mfc=colors.get(r.eoi_id, "red"), mec="black", mew=0.8,
                             zorder=47, ls="none")
 
-            f1 = metrics["online"]["f1"]
-            draw_scenario(self.scenario, self.out / "trajectory.png", show_truth=True, overlay=overlay,
-                          title_extra=f"\nrun '{self.config.name}': success {metrics['success_rate']:.2f}, online F1 "
-                                      f"{f1:.2f}, {metrics['koz_violations']} KOZ violations; path blue, reports "
-                                      f"\u25cf online / \u2605 offline, true cars ringed")
+            scored = (f"success {metrics['success_rate']:.2f}, online F1 {metrics['online']['f1']:.2f}, "
+                      if metrics.get("scored") else "")
+            draw_scenario(self.scenario, self.out / "trajectory.png", show_truth=bool(metrics.get("scored")),
+                          overlay=overlay,
+                          title_extra=f"\nrun '{self.config.name}': {scored}{metrics['koz_violations']} KOZ violations; "
+                                      f"path blue, reports \u25cf online / \u2605 offline, true cars ringed")
             sheet.write(self.out / "frames.png")
         except Exception as exc:  # noqa: BLE001 - pictures must never cost the run its other files
             print(f"neusis: warning: could not draw the pictures: {exc}", file=sys.stderr)

@@ -474,6 +474,7 @@ class Sandbox:
         self._proc: subprocess.Popen[bytes] | None = None
         self._conn: Connection | None = None
         self._frames: FrameWriter | None = None
+        self._worker_frame = False  # the worker holds the last frame sent (for same_frame runs)
         self.restarts = 0
         if self.config.isolation == "none":
             self._local = _make_executor(self.tools, self.resources, self.config)
@@ -518,6 +519,7 @@ class Sandbox:
         return self._proc is not None and self._proc.poll() is None
 
     def _kill(self) -> None:
+        self._worker_frame = False
         if self._alive():
             assert self._proc is not None
             self._proc.kill()
@@ -527,14 +529,22 @@ class Sandbox:
         self._proc, self._conn = None, None
 
     def _ensure(self) -> Connection:
-        if self._conn is None:
+        if self._conn is None or not self._alive():
+            if self._conn is not None:  # died between calls (OOM killer, an outside kill)
+                self._kill()
+                self.restarts += 1
             self._start()
         assert self._conn is not None
         return self._conn
 
     def _request(self, msg: tuple[Any, ...], timeout_s: float) -> Any:
         conn = self._ensure()
-        conn.send(msg)
+        try:
+            conn.send(msg)
+        except OSError:
+            self._kill()
+            self.restarts += 1
+            raise SandboxError("the sandbox worker died") from None
         if not conn.poll(timeout_s):
             self._kill()
             self.restarts += 1
@@ -623,9 +633,15 @@ class Sandbox:
         while start < len(jobs):
             conn = self._ensure()
             todo = list(jobs[start:])
-            fresh = self.restarts != restarts_before or not same_frame or start > 0
+            fresh = not same_frame or not self._worker_frame or self.restarts != restarts_before
             assert self._frames is not None
-            conn.send(("frame", self._frames.write(frame) if fresh else None, todo))
+            try:
+                conn.send(("frame", self._frames.write(frame) if fresh else None, todo))
+            except OSError:
+                self._kill()
+                self.restarts += 1
+                continue  # a new worker gets the frame
+            self._worker_frame = True
             limit = self.config.time_budget_ms / 1000 + self.config.hard_timeout_s
             done = False
             while not done:
