@@ -9,6 +9,7 @@ of the formula when colour and type are independent categorical variables (a car
 from __future__ import annotations
 
 import itertools
+import math
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -171,16 +172,65 @@ class Description:
 
     @cached_property
     def _slots(self) -> tuple[dict[sympy.Symbol, sympy.Symbol], dict[str, str]]:
-        """Attribute -> slot mapping that gives the smallest template text (so isomorphic shapes share one)."""
-        colors = [color_symbol(c) for c in self.colors]
-        types = [type_symbol(t) for t in self.types]
+        """Attribute -> slot mapping that gives the smallest template text, so isomorphic shapes share one.
 
-        def orders(xs: list[sympy.Symbol]) -> list[tuple[sympy.Symbol, ...]]:
-            return list(itertools.permutations(xs)) if len(xs) <= 5 else [tuple(xs)]
+        Atoms are first ordered by a name-free signature (the operators above each occurrence); only
+        atoms with equal signatures are permuted, within a bounded budget."""
+        sig: dict[sympy.Symbol, list[tuple[str, ...]]] = {}
 
+        def walk(node: sympy.Basic, path: tuple[str, ...]) -> None:
+            if isinstance(node, sympy.Symbol):
+                sig.setdefault(node, []).append(path)
+                return
+            for a in node.args:
+                walk(a, (*path, f"{type(node).__name__}/{len(node.args)}"))
+
+        walk(self.formula, ())
+
+        def groups(prefix: str) -> list[list[sympy.Symbol]]:
+            atoms = sorted((a for a in sig if a.name.startswith(prefix)), key=lambda a: (sorted(sig[a]), a.name))
+            out: list[list[sympy.Symbol]] = []
+            for a in atoms:
+                if out and sorted(sig[out[-1][0]]) == sorted(sig[a]):
+                    out[-1].append(a)
+                else:
+                    out.append([a])
+            return out
+
+        def orders(gs: list[list[sympy.Symbol]]) -> list[tuple[sympy.Symbol, ...]]:
+            """Every order that permutes only equal-signature atoms; none when that is too many (a partial
+            set would depend on the names, and the canonical traversal below is used alone)."""
+            if math.prod(math.factorial(len(g)) for g in gs) > 120:
+                return []
+            seqs: list[tuple[sympy.Symbol, ...]] = [()]
+            for g in gs:
+                seqs = [s + p for s in seqs for p in itertools.permutations(g)]
+            return seqs
+
+        def skey(node: sympy.Basic) -> tuple:
+            if isinstance(node, sympy.Symbol):
+                return ("S", node.name.split("_", 1)[0])
+            return (type(node).__name__, tuple(sorted(skey(a) for a in node.args)))
+
+        seen: list[sympy.Symbol] = []
+
+        def canonical(node: sympy.Basic) -> None:  # children in a name-free order; atoms numbered as met
+            if isinstance(node, sympy.Symbol):
+                if node not in seen:
+                    seen.append(node)
+                return
+            for a in sorted(node.args, key=skey):
+                canonical(a)
+
+        canonical(self.formula)
+        traversal = ([tuple(a for a in seen if a.name.startswith("color_"))],
+                     [tuple(a for a in seen if a.name.startswith("type_"))])
         best: tuple[str, dict[sympy.Symbol, sympy.Symbol]] | None = None
-        for co in orders(colors):
-            for to in orders(types):
+        colour_orders, type_orders = orders(groups("color_")), orders(groups("type_"))
+        if not colour_orders or not type_orders:
+            colour_orders, type_orders = traversal
+        for co in colour_orders:
+            for to in type_orders:
                 mapping = {s: sympy.Symbol(f"c{i}") for i, s in enumerate(co)}
                 mapping.update({s: sympy.Symbol(f"t{i}") for i, s in enumerate(to)})
                 text = sympy.sstr(self.formula.xreplace(mapping))
