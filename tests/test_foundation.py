@@ -20,6 +20,8 @@ from tools.foundation.tiny import save_tiny_clip, save_tiny_owlvit, save_tiny_sa
 from tools.toolkit import ToolConfig, Toolkit, ToolResources
 from tools.types import Detection, Mask, ScoredLabels
 
+from tests.scenes import bare_scenario
+
 HAS_OPENCLIP = importlib.util.find_spec("open_clip") is not None
 
 
@@ -34,14 +36,7 @@ def checkpoints(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def frame() -> mission.Frame:
-    cars = [{"id": "red1", "type": "suv", "color": "red", "x": 10.0, "y": 0.0, "yaw": 0.3}]
-    scenario = mission.parse_scenario({
-        "format": "neusis-scenario/1",
-        "mission": {"start": {"x": 0, "y": 0}, "eois": [{"id": "e", "description": "a red SUV"}],
-                    "aois": [{"id": "a", "polygon": [[-50, -50], [50, -50], [50, 50], [-50, 50]], "priors": {"e": 1}}]},
-        "world": {"seed": 3, "generate": False, "weather": "clear", "time_of_day": "day", "cars": cars},
-        "truth": {"e": "red1"},
-    })
+    scenario = bare_scenario([{"id": "red1", "type": "suv", "color": "red", "x": 10.0, "y": 0.0, "yaw": 0.3}])
     sim = BuiltinSimulator(SimConfig(segmentation=True))
     sim.reset(scenario)
     f = sim.render(CameraPose.from_angles(-2.0, 0.0, 16.0, 0.0, -math.atan2(16.0, 12.0)))

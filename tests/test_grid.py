@@ -15,6 +15,8 @@ from reasoner import Program, Reasoner, Sandbox, SandboxConfig, synthesize
 from sim import BuiltinSimulator, SimConfig
 from tools import Registry, ToolConfig
 
+from tests.scenes import bare_scenario
+
 ORACLE = {t: "oracle" for t in ("segment", "classify_object_attributes", "classify_object_types")}
 TOOLS = sorted(Registry.discover().tools)
 
@@ -23,13 +25,7 @@ TOOLS = sorted(Registry.discover().tools)
 def scene():
     cars = [{"id": "red1", "type": "suv", "color": "red", "x": 10.0, "y": 0.0, "yaw": 0.3},
             {"id": "blue1", "type": "sedan", "color": "blue", "x": 14.0, "y": 6.0, "yaw": 1.2}]
-    scenario = mission.parse_scenario({
-        "format": "neusis-scenario/1",
-        "mission": {"start": {"x": 0, "y": 0}, "eois": [{"id": "e", "description": "a red SUV"}],
-                    "aois": [{"id": "a", "polygon": [[-50, -50], [50, -50], [50, 50], [-50, 50]], "priors": {"e": 1}}]},
-        "world": {"seed": 3, "generate": False, "weather": "clear", "time_of_day": "day", "cars": cars},
-        "truth": {"e": "red1"},
-    })
+    scenario = bare_scenario(cars)
     sim = BuiltinSimulator(SimConfig(segmentation=True))
     sim.reset(scenario)
     frames = [sim.render(CameraPose.from_angles(-2.0 + 0.3 * k, 0.0, 16.0, 0.2, -math.atan2(16.0, 12.0)))

@@ -16,19 +16,11 @@ from tools.registry import Registry, RegistryError, backend, tool
 from tools.toolkit import ObjectInfo, ToolConfig, Toolkit, ToolResources
 from tools.types import Detection, Mask, Point3D, ScoredLabels
 
+from tests.scenes import bare_scenario
+
 UNTRAINED = ToolConfig(backends={"find": "classical", "segment": "classical", "classify_object_attributes": "zeroshot",
                                  "classify_object_types": "zeroshot"})
 API = ["classify_object_attributes", "classify_object_types", "crop", "find", "project_to_3d", "segment", "track"]
-
-
-def bare_scenario(cars: list[dict], weather: str = "clear", tod: str = "day") -> mission.Scenario:
-    return mission.parse_scenario({
-        "format": "neusis-scenario/1",
-        "mission": {"start": {"x": 0, "y": 0}, "eois": [{"id": "e", "description": "a red SUV"}],
-                    "aois": [{"id": "a", "polygon": [[-50, -50], [50, -50], [50, 50], [-50, 50]], "priors": {"e": 1}}]},
-        "world": {"seed": 3, "generate": False, "weather": weather, "time_of_day": tod, "cars": cars},
-        "truth": {"e": cars[0]["id"]} if cars else {},
-    })
 
 
 def simulator_for(scenario: mission.Scenario, **cfg) -> tuple[BuiltinSimulator, ToolResources]:
