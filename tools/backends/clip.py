@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from mission.frame import Frame
 
+from ..api import crop as crop_box
 from ..foundation.checkpoint import TRANSFORMERS_FILES, resolve_checkpoint
 from ..foundation.encoders import HFClipEncoder, ImageTextEncoder, OpenClipEncoder
 from ..foundation.probe import LinearProbe
@@ -38,14 +39,12 @@ class ClipOptions(BaseModel):
 
 
 def crop(frame: Frame, detection: Detection, margin: float) -> np.ndarray:
-    """The detection's pixels plus a margin, clipped to the image (at least 2 x 2)."""
-    h, w = frame.rgb.shape[:2]
-    x0, y0, x1, y1 = detection.box
-    mx, my = (x1 - x0) * margin, (y1 - y0) * margin
-    a, b = int(max(0, np.floor(x0 - mx))), int(max(0, np.floor(y0 - my)))
-    c, d = int(min(w, np.ceil(x1 + mx))), int(min(h, np.ceil(y1 + my)))
-    a, b = min(a, w - 2), min(b, h - 2)
-    return np.ascontiguousarray(frame.rgb[b:max(d, b + 2), a:max(c, a + 2)])
+    """The `crop` tool's pixels, padded (edge values) to at least 2 x 2 for the image processors."""
+    px = crop_box(frame, detection, margin)
+    h, w = px.shape[:2]
+    if h < 2 or w < 2:
+        px = np.pad(px, ((0, max(0, 2 - h)), (0, max(0, 2 - w)), (0, 0)), mode="edge")
+    return np.ascontiguousarray(px)
 
 
 class ClipClassifier:
