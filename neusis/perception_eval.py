@@ -773,7 +773,8 @@ def _choices(allowed: Sequence[str]) -> Callable[[str], list[str]]:
     return parse
 
 
-def _parse_conditions(text: str) -> list[tuple[str, str]]:
+def parse_conditions(text: str) -> list[tuple[str, str]]:
+    """A WEATHER/TIME comma list (e.g. clear/day,fog/day) as (weather, time) pairs, for argparse."""
     out = []
     for part in (p.strip() for p in text.split(",") if p.strip()):
         w, _, t = part.partition("/")
@@ -832,7 +833,7 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.Argument
                    help=f"comma list of {', '.join(WEATHERS)} (crossed with --time-of-day)")
     p.add_argument("--time-of-day", type=_choices(TIMES_OF_DAY), default=None,
                    help=f"comma list of {', '.join(TIMES_OF_DAY)} (crossed with --weather)")
-    p.add_argument("--conditions", type=_parse_conditions, default=None,
+    p.add_argument("--conditions", type=parse_conditions, default=None,
                    help="explicit WEATHER/TIME list, e.g. clear/day,fog/day,clear/night (overrides --weather "
                         "and --time-of-day; default without any of the three: "
                         + ",".join(f"{w}/{t}" for w, t in DEFAULT_CONDITIONS) + ")")

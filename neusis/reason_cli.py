@@ -22,10 +22,12 @@ from mission.descriptions import parse_description
 from tools.registry import Registry
 
 
-def _add_llm_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--llm", choices=["offline", "mock", "openai", "local", "replay"], default="offline",
-                   help="who writes the program: offline synthesizer (default), mock LLM, an OpenAI-compatible "
-                        "server, a local transformers model, or a recording")
+def add_llm_options(p: argparse.ArgumentParser, default: str | None = "offline") -> None:
+    """The options that choose an LLM client (`--llm` and its settings); `default` None: keep the configuration's."""
+    p.add_argument("--llm", choices=["offline", "mock", "openai", "local", "replay"], default=default,
+                   help="who writes the program: offline synthesizer, mock LLM, an OpenAI-compatible server, a local "
+                        "transformers model, or a recording (default: "
+                        + (f"{default})" if default else "the configuration's, offline)"))
     p.add_argument("--model", help="model name for --llm openai")
     p.add_argument("--base-url", help="server URL for --llm openai (else $NEUSIS_LLM_BASE_URL)")
     p.add_argument("--model-path", help="checkpoint directory for --llm local")
@@ -35,6 +37,7 @@ def _add_llm_options(p: argparse.ArgumentParser) -> None:
 
 
 def llm_settings(args: argparse.Namespace) -> LLMSettings:
+    """The LLM settings the options of `add_llm_options` describe."""
     return LLMSettings(kind=args.llm, model=args.model, base_url=args.base_url, path=args.model_path,
                        replay=args.replay, record=args.record, timeout_s=args.timeout)
 
@@ -58,7 +61,7 @@ def add_reason_parsers(sub: argparse._SubParsersAction) -> None:
                                    "(cache, LLM, synthesizer). Programs are cached by description shape: "
                                    "'a red SUV' and 'a blue sedan' share one.")
     p.add_argument("description", help='e.g. "a red SUV", "a blue or green sedan", "a car that is not white"')
-    _add_llm_options(p)
+    add_llm_options(p)
     p.add_argument("--cache-dir", help="program cache folder (else $NEUSIS_CACHE_DIR, else cache/)")
     p.add_argument("--no-cache", action="store_true", help="neither read nor write the cache")
     p.add_argument("--no-trial", action="store_true",

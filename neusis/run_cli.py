@@ -18,9 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from mission import EVALUATION_SEEDS, GeneratorRequest, ScenarioError, atomic_write_text, generate_scenario, load_scenario
-from reasoner.clients import LLMSettings
 
 from .perception_eval import parse_seeds
+from .reason_cli import add_llm_options, llm_settings
 from .run_config import PRESETS, ConfigError, RunConfig, load_config
 
 
@@ -34,9 +34,7 @@ def _scenario(args: argparse.Namespace) -> Any:
 def _with_llm(config: RunConfig, args: argparse.Namespace) -> RunConfig:
     if args.llm is None:
         return config
-    llm = LLMSettings(kind=args.llm, model=args.model, base_url=args.base_url, path=args.model_path,
-                      replay=args.replay)
-    return config.model_copy(update={"llm": llm})
+    return config.model_copy(update={"llm": llm_settings(args)})
 
 
 def add_run_parsers(sub: argparse._SubParsersAction) -> None:
@@ -52,12 +50,7 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--time-of-day", choices=["day", "dusk", "night"], help="with --seed")
     p.add_argument("--config", default="neusis", help=f"preset ({', '.join(PRESETS)}) or a .toml/.json file "
                                                       "(default neusis)")
-    p.add_argument("--llm", choices=["offline", "mock", "openai", "local", "replay"], default=None,
-                   help="who writes the programs (default: the configuration's, offline)")
-    p.add_argument("--model")
-    p.add_argument("--base-url")
-    p.add_argument("--model-path")
-    p.add_argument("--replay")
+    add_llm_options(p, default=None)
     p.add_argument("--cache-dir", help="program cache folder (else $NEUSIS_CACHE_DIR, else cache/)")
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")

@@ -35,7 +35,7 @@ from tools import Registry, ToolConfig
 from worldmodel import CoverageMap, Report, WorldKnowledge, WorldModel, WorldModelConfig
 from worldmodel.reports import reports_document as reports_json
 
-from .perception_eval import DEFAULT_CONDITIONS, flight_poses, parse_seeds
+from .perception_eval import DEFAULT_CONDITIONS, flight_poses, parse_conditions, parse_seeds
 
 MODES = ("reasoning", "naive", "bayesian")
 LABELS = {"none": "no world model", "reasoning": "world reasoning only", "naive": "+ naive accumulation",
@@ -179,7 +179,7 @@ def add_worldmodel_parser(sub: argparse._SubParsersAction) -> None:
                         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("50000..50003"),
                    help="evaluation seeds, A..B or a,b,c (default 50000..50003)")
-    p.add_argument("--conditions", default=",".join(f"{w}/{t}" for w, t in DEFAULT_CONDITIONS),
+    p.add_argument("--conditions", type=parse_conditions, default=",".join(f"{w}/{t}" for w, t in DEFAULT_CONDITIONS),
                    help="WEATHER/TIME list (default all six)")
     p.add_argument("--frames", type=int, default=None, help="cap on frames per flight (default: the time limit)")
     p.add_argument("--out", type=Path, default=Path("runs/worldmodel-eval"),
@@ -194,13 +194,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         print(f"neusis: error: seed(s) {bad} are not evaluation seeds ({EVALUATION_SEEDS.start}-"
               f"{EVALUATION_SEEDS.stop - 1})", file=sys.stderr)
         return 2
-    conds = []
-    for item in args.conditions.split(","):
-        w, _, t = item.strip().partition("/")
-        if not t:
-            print(f"neusis: error: --conditions: {item!r} is not WEATHER/TIME", file=sys.stderr)
-            return 2
-        conds.append((w, t))
+    conds = args.conditions
     t0 = time.perf_counter()
     streams = []
     for seed in args.seeds:
