@@ -79,8 +79,10 @@ class Grid:
         return f"{eoi_id}:{program.digest}"
 
     @classmethod
-    def for_descriptions(cls, descriptions: Sequence[tuple[str, str]], reasoner: Reasoner, sandbox: Sandbox) -> "Grid":
-        """Programs for (eoi_id, description) pairs from the reasoner, fallbacks from the synthesizer."""
+    def for_descriptions(cls, descriptions: Sequence[tuple[str, str | Description]], reasoner: Reasoner,
+                         sandbox: Sandbox) -> "Grid":
+        """Programs for (eoi_id, description) pairs (text, or parsed once by the caller) from the reasoner,
+        fallbacks from the synthesizer."""
         eois = []
         for eoi_id, text in descriptions:
             record = reasoner.program_for(text, eoi_id)

@@ -1,7 +1,8 @@
 """Named mission configurations: which perception, projection, tracking, world model and planner a run uses.
 
-The presets are the rows of the paper's tables; a configuration is also loadable from a TOML or
-JSON file (`neusis run --config my.toml`), with any field of `RunConfig`.
+The presets are the rows of the paper's tables, one table for every command; a configuration is
+also loadable from a TOML or JSON file (`neusis run --config my.toml`), with any field of
+`RunConfig` (the world-model mode is `[worldmodel] mode`: none, reasoning, naive or bayesian).
 """
 
 from __future__ import annotations
@@ -9,22 +10,33 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # Python 3.10
     import tomli as tomllib
 
+from mission.plugins import PluginError
 from reasoner.clients import LLMSettings
 from reasoner.sandbox import SandboxConfig
 from tools.toolkit import ToolConfig
 from worldmodel import WorldModelConfig
 
-Perception = Literal["default", "weak", "oracle"]
-WorldModelMode = Literal["off", "reasoning", "naive", "bayesian"]
+Perception = Literal["default", "weak", "oracle", "foundation"]
+
+#: Perception backends per mode (tracking and projection are separate fields).
+_PERCEPTION: dict[str, dict[str, str]] = {
+    "default": {"find": "neural", "segment": "neural", "classify_object_attributes": "neural",
+                "classify_object_types": "neural"},
+    "weak": {"find": "classical", "segment": "classical", "classify_object_attributes": "zeroshot",
+             "classify_object_types": "zeroshot"},
+    "oracle": {t: "oracle" for t in ("find", "segment", "classify_object_attributes", "classify_object_types")},
+    "foundation": {"find": "owlvit", "segment": "sam", "classify_object_attributes": "clip",
+                   "classify_object_types": "clip"},
+}
 
 
 class ConfigError(ValueError):
@@ -32,22 +44,27 @@ class ConfigError(ValueError):
 
 
 class RunConfig(BaseModel):
-    """Everything a mission run needs to know beyond the scenario."""
+    """Everything a mission run needs to know beyond the scenario (also the perception of the evaluations)."""
 
     model_config = ConfigDict(extra="forbid")
 
     name: str = "custom"
     description: str = ""
-    perception: Perception = Field("default", description="default (CarNet), weak (classical + zero-shot), oracle")
+    perception: Perception = Field("default", description="default (CarNet), weak (classical + zero-shot), oracle "
+                                                          "(ground truth), foundation (OWL-ViT, SAM, CLIP checkpoints)")
     projection: Literal["pointcloud", "bbox_center"] = "pointcloud"
     tracking: bool = True
-    world_model: WorldModelMode = "bayesian"
-    planner: Literal["lawnmower"] = Field("lawnmower", description="the baseline lawnmower (SNaC arrives later)")
+    planner: str = Field("lawnmower", description="a registered planner (snac.planners(); `plugins` may add more)")
+    planner_options: dict[str, Any] = Field(default_factory=dict, description="passed to the planner's factory")
+    environment: str = Field("builtin", description="a registered environment (the built-in simulator)")
+    observers: list[str] = Field(default_factory=list, description="extra registered loop observers, by name")
+    plugins: list[str] = Field(default_factory=list, description="modules with planners, environments or observers")
     camera_hz: float = Field(2.0, gt=0, le=30, description="frames per simulated second")
     speed_mps: float = Field(10.0, gt=0, le=30)
     koz_margin_m: float = Field(5.0, ge=2.0, description="KOZ inflation for planning (above the UAV's 1.5 m error)")
     swath_overlap: float = Field(0.1, ge=0, lt=1)
     oracle_radius_m: float = Field(25.0, gt=0, description="oracle perception reports cars within this range")
+    checkpoint_dir: str | None = Field(None, description="foundation perception: folder with owlvit/, sam/, clip/")
     seed: int = Field(0, ge=0, description="planner randomness (the baseline's AOI order)")
     stop_when_all_reported: bool = Field(True, description="end the mission once every EOI has a report")
     width: int = Field(320, ge=64, le=1920)
@@ -56,49 +73,66 @@ class RunConfig(BaseModel):
     worldmodel: WorldModelConfig = WorldModelConfig()
     llm: LLMSettings = LLMSettings()
 
+    @model_validator(mode="after")
+    def _registered(self) -> "RunConfig":
+        """Planner, environment and observers must name registered plugins (those of `plugins` included)."""
+        from sim import environments
+        from snac import planners
+
+        from .observers import observers
+
+        try:
+            tables = {"planner": planners(self.plugins), "environment": environments(self.plugins)}
+            if self.observers:
+                tables["observers"] = observers(self.plugins)
+        except PluginError as exc:
+            raise ValueError(f"plugins: {exc}") from None
+        for field_name, names in (("planner", [self.planner]), ("environment", [self.environment]),
+                                  ("observers", self.observers)):
+            if not names:
+                continue
+            table = tables[field_name]
+            for name in names:
+                if name not in table.specs:
+                    raise ValueError(f"{field_name}: unknown {table.kind} {name!r}; {table.kind}s: "
+                                     f"{', '.join(table.names) or 'none'}")
+        return self
+
     def tool_config(self) -> ToolConfig:
         """The tool backends this configuration picks."""
-        if self.perception == "default":
-            b = {"find": "neural", "segment": "neural", "classify_object_attributes": "neural",
-                 "classify_object_types": "neural"}
-            options: dict[str, dict[str, object]] = {}
-        elif self.perception == "weak":
-            b = {"find": "classical", "segment": "classical", "classify_object_attributes": "zeroshot",
-                 "classify_object_types": "zeroshot"}
-            options = {}
-        else:
-            b = {t: "oracle" for t in ("find", "segment", "classify_object_attributes", "classify_object_types")}
+        b = dict(_PERCEPTION[self.perception])
+        options: dict[str, dict[str, object]] = {}
+        if self.perception == "oracle":
             options = {f"{t}/oracle": {"report_radius_m": self.oracle_radius_m} for t in b}
         b["track"] = "ocsort" if self.tracking else "none"
         b["project_to_3d"] = self.projection
         return ToolConfig(backends=b, options=options)
 
-    def worldmodel_config(self) -> WorldModelConfig:
-        mode = "none" if self.world_model == "off" else self.world_model
-        update: dict[str, object] = {"mode": mode}
-        if mode in ("none", "reasoning"):
-            update["min_observations"] = 1
-        return self.worldmodel.model_copy(update=update)
 
-
-def _preset(name: str, description: str, **fields: object) -> RunConfig:
+def _preset(name: str, description: str, mode: str | None = None, **fields: object) -> RunConfig:
+    if mode is not None:
+        fields["worldmodel"] = WorldModelConfig(mode=mode)  # type: ignore[arg-type]
     return RunConfig(name=name, description=description, **fields)
 
 
+#: The one table of named configurations: `neusis run`, `neusis bench`, `neusis perception eval`,
+#: `neusis worldmodel eval` and the benchmarks all take their names from here.
 PRESETS: dict[str, RunConfig] = {c.name: c for c in (
     _preset("neusis", "the full system: CarNet perception, point-cloud projection, OC-SORT, Bayesian world "
             "model (planner: the lawnmower until SNaC lands)"),
     _preset("baseline", "the paper's first row: lawnmower planner, weak perception, bbox-centre projection, no "
-            "tracking, no world model", perception="weak", projection="bbox_center", tracking=False, world_model="off"),
-    _preset("default-nowm", "CarNet perception, point cloud, tracking, no world model", world_model="off"),
+            "tracking, no world model", "none", perception="weak", projection="bbox_center", tracking=False),
+    _preset("default-nowm", "CarNet perception, point cloud, tracking, no world model", "none"),
     _preset("default-bbox", "CarNet perception with bbox-centre projection, Bayesian world model",
             projection="bbox_center"),
     _preset("default-notrack", "CarNet perception without tracking, Bayesian world model", tracking=False),
     _preset("weak-wm", "weak perception, point cloud, tracking, Bayesian world model", perception="weak"),
-    _preset("reasoning-only", "CarNet perception, world reasoning only (no accumulation)", world_model="reasoning"),
-    _preset("naive", "CarNet perception, naive accumulation", world_model="naive"),
+    _preset("reasoning-only", "CarNet perception, world reasoning only (no accumulation)", "reasoning"),
+    _preset("naive", "CarNet perception, naive accumulation", "naive"),
     _preset("oracle", "ground-truth perception (cars within 25 m), Bayesian world model: for planner studies",
             perception="oracle"),
+    _preset("foundation", "foundation models from checkpoint_dir (OWL-ViT find, SAM masks, zero-shot CLIP colour "
+            "and type), point cloud, OC-SORT, Bayesian world model", perception="foundation"),
 )}
 
 
@@ -129,6 +163,12 @@ def load_config(spec: str) -> RunConfig:
         data.setdefault("name", path.stem)
         return RunConfig.model_validate(data)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise ConfigError(f"{path}: {where}: {first['msg']}") from None
+        raise ConfigError(f"{path}: {validation_message(exc)}") from None
+
+
+def validation_message(exc: ValidationError) -> str:
+    """The first error of a validation as `field.path: what is wrong`."""
+    first = exc.errors()[0]
+    where = ".".join(str(p) for p in first["loc"])
+    msg = str(first["msg"]).removeprefix("Value error, ")
+    return f"{where}: {msg}" if where else msg

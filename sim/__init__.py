@@ -1,14 +1,16 @@
-"""Environments: the built-in ray-cast simulator (and, later, the AirSim adapter)."""
+"""Environments: the protocol, its optional capabilities, and the built-in ray-cast simulator."""
 
-from .environment import Collision, Command, Environment, FlyPath, Hover, KOZEvent, StepResult
+from .environment import (CameraSpec, CameraViews, Collision, Command, Environment, EnvironmentSettings, FlyPath,
+                          GroundTruth, Hover, KOZEvent, StepResult, TruthObject, ENVIRONMENT_MODULES,
+                          environment, environments)
 from .lighting import Conditions, conditions_for
 from .render import Renderer, RenderOutput
 from .scene import SceneMesh, SceneObject, build_scene
-from .simulator import BuiltinSimulator, SimConfig, street_lamps
+from .simulator import BuiltinSimulator, SimConfig, builtin_environment, street_lamps
 from .uav import PointMassUAV, UAVLimits, UAVState
 
 __all__ = [
-    "BuiltinSimulator", "Collision", "Command", "Conditions", "Environment", "FlyPath", "Hover", "KOZEvent",
-    "PointMassUAV", "RenderOutput", "Renderer", "SceneMesh", "SceneObject", "SimConfig", "StepResult",
-    "UAVLimits", "UAVState", "build_scene", "conditions_for", "street_lamps",
+    "ENVIRONMENT_MODULES", "BuiltinSimulator", "CameraSpec", "CameraViews", "Collision", "Command", "Conditions", "Environment",
+    "EnvironmentSettings", "FlyPath", "GroundTruth", "Hover", "KOZEvent", "PointMassUAV", "RenderOutput", "Renderer",
+    "SceneMesh", "SceneObject", "SimConfig", "StepResult", "TruthObject", "UAVLimits", "UAVState", "build_scene", "builtin_environment", "conditions_for", "environment", "environments", "street_lamps",
 ]

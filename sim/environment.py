@@ -1,15 +1,57 @@
-"""The Environment protocol every simulator implements (built-in now, AirSim later), and its types."""
+"""The Environment protocol every world implements (built-in simulator now, AirSim later), and its types.
+
+`Environment` is the only door through which the mission loop reaches a world. Two optional
+capabilities sit beside it: `GroundTruth` (what the world really holds, for oracle tools and
+scoring only) and `CameraViews` (frames from any camera pose without flying there, for
+evaluation and training flights). Check for them with `isinstance(env, GroundTruth)`.
+"""
 
 from __future__ import annotations
 
 import math
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, TypeVar, runtime_checkable
 
-from mission.frame import Frame, Pose
+from mission.frame import CameraIntrinsics, CameraPose, Frame, Pose
+from mission.layout import CarSpec
 from mission.maps import PriorMaps
+from mission.plugins import Plugins, plugin
 from mission.schema import Scenario
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+#: Modules scanned for environments by default.
+ENVIRONMENT_MODULES = ("sim",)
+
+
+def environment(name: str) -> Callable[[F], F]:
+    """Mark `factory(settings: EnvironmentSettings) -> Environment` as the environment called `name`."""
+    return plugin("environment", name)
+
+
+def environments(extra: Iterable[str] = ()) -> Plugins:
+    """The environments in sim/ and in the `extra` modules."""
+    return Plugins.discover("environment", (*ENVIRONMENT_MODULES, *extra))
+
+
+@dataclass(frozen=True)
+class EnvironmentSettings:
+    """What the mission configuration asks of any environment: image size, and ground truth for oracles."""
+
+    width: int = 320
+    height: int = 240
+    ground_truth: bool = False
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """The UAV's camera as the agent knows it: pinhole intrinsics, horizontal field of view, gimbal pitch."""
+
+    intrinsics: CameraIntrinsics
+    hfov_deg: float
+    pitch_deg: float
 
 
 @dataclass(frozen=True)
@@ -74,7 +116,15 @@ class StepResult:
 
 @runtime_checkable
 class Environment(Protocol):
-    """A world the UAV flies in: reset to a scenario, command, advance time, read frames."""
+    """A world the UAV flies in: reset to a scenario, command, advance simulated time, read frames.
+
+    KOZ entries and collisions come back from `step` as events; the loop never asks the world
+    anything else (no ground truth, no teleporting: those are the optional capabilities below)."""
+
+    @property
+    def camera(self) -> CameraSpec:
+        """The camera's intrinsics and mounting (known before `reset`)."""
+        ...
 
     def reset(self, scenario: Scenario) -> Frame:
         """Load the scenario, put the UAV at its start at t = 0 and return the first frame."""
@@ -107,4 +157,35 @@ class Environment(Protocol):
 
     def close(self) -> None:
         """Release resources."""
+        ...
+
+
+@dataclass(frozen=True)
+class TruthObject:
+    """One object of the world as it really is: its segmentation id, name, kind and, for a car, its spec."""
+
+    seg_id: int
+    name: str
+    kind: str
+    car: CarSpec | None = None
+
+
+@runtime_checkable
+class GroundTruth(Protocol):
+    """An environment that knows what its world holds (for oracle tools and scoring, never for the agent).
+
+    Its frames carry `Frame.seg` (object ids) when it was built with segmentation."""
+
+    def truth_objects(self) -> tuple[TruthObject, ...]:
+        """Every object with a segmentation id (after `reset`)."""
+        ...
+
+
+@runtime_checkable
+class CameraViews(Protocol):
+    """An environment that renders a frame from any camera pose without flying there (scripted flights)."""
+
+    def render(self, camera: CameraPose, pose: Pose | None = None, *, t: float | None = None,
+               index: int | None = None) -> Frame:
+        """The frame seen from `camera`, stamped with time `t` and `index` (defaults: now, the next index)."""
         ...

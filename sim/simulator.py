@@ -14,7 +14,8 @@ from mission.maps import PriorMaps
 from mission.schema import Scenario
 from mission.world import ResolvedWorld, resolve_world
 
-from .environment import Collision, Command, FlyPath, Hover, KOZEvent, StepResult
+from .environment import (CameraSpec, Collision, Command, EnvironmentSettings, environment, FlyPath, Hover, KOZEvent, StepResult,
+                          TruthObject)
 from .lighting import Conditions, conditions_for
 from .prior_maps import prior_maps
 from .render import Renderer
@@ -55,12 +56,13 @@ def street_lamps(layout: Layout, spacing_m: float = 32.0) -> np.ndarray:
 
 
 class BuiltinSimulator:
-    """The default `Environment`: renders RGB, depth and instance ids of the scenario's world."""
+    """The default `Environment`, with `GroundTruth` and `CameraViews`: renders RGB, depth and instance ids."""
 
     def __init__(self, config: SimConfig | None = None) -> None:
         self.config = config or SimConfig()
         self.intrinsics = CameraIntrinsics.from_fov(self.config.width, self.config.height,
                                                      math.radians(self.config.hfov_deg))
+        self._camera = CameraSpec(self.intrinsics, self.config.hfov_deg, self.config.gimbal_pitch_deg)
         self._scenario: Scenario | None = None
         self._renderer: Renderer | None = None
         self._uav: PointMassUAV | None = None
@@ -152,6 +154,11 @@ class BuiltinSimulator:
 
     # -- sensing ----------------------------------------------------------------------------
     @property
+    def camera(self) -> CameraSpec:
+        """Intrinsics, field of view and gimbal pitch of the simulated camera."""
+        return self._camera
+
+    @property
     def time_s(self) -> float:
         return self._t
 
@@ -168,15 +175,19 @@ class BuiltinSimulator:
         """Render the camera frame at the current pose and time."""
         return self.render(self.camera_pose(), pose=self.pose())
 
-    def render(self, camera: CameraPose, pose: Pose | None = None) -> Frame:
-        """Render a frame from any camera pose (the current time; a new frame index)."""
+    def render(self, camera: CameraPose, pose: Pose | None = None, *, t: float | None = None,
+               index: int | None = None) -> Frame:
+        """Render a frame from any camera pose, stamped `t` and `index` (defaults: now, the next index).
+
+        The sensor noise is drawn from the simulator's own frame counter, so stamping never changes pixels."""
         renderer = self._require()
         out = renderer.render(camera, self.intrinsics, self._frame_index, noise=self.config.sensor_noise)
         if pose is None:
             pos = camera.position
             fwd = camera.rotation[:, 2]
             pose = Pose(float(pos[0]), float(pos[1]), float(pos[2]), math.atan2(fwd[1], fwd[0]))
-        frame = Frame(index=self._frame_index, t=self._t, rgb=out.rgb, depth=out.depth, pose=pose, camera=camera,
+        frame = Frame(index=self._frame_index if index is None else index, t=self._t if t is None else t,
+                      rgb=out.rgb, depth=out.depth, pose=pose, camera=camera,
                       intrinsics=self.intrinsics, seg=out.seg if self.config.segmentation else None)
         self._frame_index += 1
         return frame
@@ -186,13 +197,26 @@ class BuiltinSimulator:
         self._require()
         return self._maps
 
+    def truth_objects(self) -> tuple[TruthObject, ...]:
+        """Every object with a segmentation id; cars with their spec (for oracles and scoring only)."""
+        self._require()
+        cars = {c.id: c for c in self.world.cars}
+        return tuple(TruthObject(o.id, o.name, o.kind, cars.get(o.name) if o.kind == "car" else None)
+                     for o in self.mesh.objects)
+
     def object_names(self) -> dict[int, str]:
         """Segmentation id -> object name (car ids for cars); for oracles and scoring only."""
-        self._require()
-        return {o.id: o.name for o in self.mesh.objects}
+        return {o.seg_id: o.name for o in self.truth_objects()}
 
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
         self._uav = None
+
+
+@environment("builtin")
+def builtin_environment(settings: EnvironmentSettings) -> BuiltinSimulator:
+    """The built-in ray-cast simulator: offline, with ground truth (segmentation) and free camera views."""
+    return BuiltinSimulator(SimConfig(width=settings.width, height=settings.height,
+                                      segmentation=settings.ground_truth))

@@ -1,4 +1,7 @@
-"""The baseline coverage planner: boustrophedon (lawnmower) sweeps of the AOIs in a random order.
+"""The baseline planner: boustrophedon (lawnmower) sweeps of the AOIs in a random order.
+
+As stages (`snac.stages`): Selection `RandomOrder`, Coverage `BoustrophedonCoverage`, Navigation
+the visibility-graph `Navigator`; registered as planner "lawnmower".
 
 Our own sweep in the style of Fields2Cover (whose package cannot be installed here). The region is
 rotated so the lanes run along +x, split into cells by a boustrophedon decomposition (trapezoids
@@ -11,7 +14,6 @@ the lane ends follow them, so corners sharper than the swath are covered only ap
 
 from __future__ import annotations
 
-import logging
 import math
 from typing import Sequence
 
@@ -23,10 +25,10 @@ from shapely.geometry.base import BaseGeometry
 
 from mission.schema import Mission
 
-from .navigation import NavigationError, Navigator
-from .planner import TRANSIT, Plan
-
-log = logging.getLogger(__name__)
+from .navigation import Navigator
+from .registry import PlannerContext, planner
+from .stages import AOIVisit, StagedPlanner
+from .state import PlanningState, ReplanTriggers
 
 Point2 = tuple[float, float]
 Lane = tuple[Point2, Point2]
@@ -129,15 +131,23 @@ def boustrophedon(polygon: BaseGeometry | Sequence[Sequence[float]], swath_m: fl
     return _dedupe(path)
 
 
-class LawnmowerPlanner:
-    """The paper's baseline: every AOI swept by a lawnmower path, in a random order drawn once from `rng`."""
+class RandomOrder:
+    """Selection: every AOI, in a random order drawn once from `rng` (the baseline's, blind to beliefs)."""
 
-    def __init__(self, mission: Mission, navigator: Navigator, swath_m: float, rng: np.random.Generator) -> None:
-        _check_swath(swath_m, 0.0)
-        self.mission = mission
-        self.navigator = navigator
-        self.swath_m = float(swath_m)
+    def __init__(self, mission: Mission, rng: np.random.Generator) -> None:
         self.order: tuple[str, ...] = tuple(mission.aois[int(i)].id for i in rng.permutation(len(mission.aois)))
+
+    def select(self, state: PlanningState) -> list[AOIVisit]:
+        """The same order every time, every AOI swept whole."""
+        return [AOIVisit(a) for a in self.order]
+
+
+class BoustrophedonCoverage:
+    """Coverage: a boustrophedon sweep of each AOI outside the navigator's inflated KOZs, lanes along its long side."""
+
+    def __init__(self, mission: Mission, navigator: Navigator, swath_m: float) -> None:
+        _check_swath(swath_m, 0.0)
+        self.swath_m = float(swath_m)
         keep_out = navigator.inflated.buffer(_CLEARANCE_M, join_style="mitre") if not navigator.inflated.is_empty \
             else Polygon()
         self._regions: dict[str, tuple[BaseGeometry, float]] = {}
@@ -145,54 +155,30 @@ class LawnmowerPlanner:
             poly = Polygon(aoi.polygon)
             self._regions[aoi.id] = (poly.difference(keep_out), lane_angle(poly))
 
-    def plan(self, position: tuple[float, float]) -> Plan:
-        """Transit to each AOI in turn through the navigator and sweep it, at the mission altitude."""
-        z = float(self.mission.altitude_m)
-        here: Point2 = (float(position[0]), float(position[1]))
-        here0 = here
-        points: list[Point2] = []
-        legs: list[str] = []
+    def sweep(self, aoi_id: str, start: Point2) -> list[Point2]:
+        """The lawnmower path over the AOI's free part, entered at the cell end nearest `start`."""
+        region, angle = self._regions[aoi_id]
+        return boustrophedon(region, self.swath_m, angle_rad=angle, start=start)
 
-        def add(p: Point2, leg: str) -> None:
-            if points and math.dist(points[-1], p) < 1e-6:
-                return
-            if not points and math.dist(here0, p) < 1e-6:
-                return
-            points.append(p)
-            legs.append(leg)
 
-        for aoi_id in self.order:
-            region, angle = self._regions[aoi_id]
-            sweep = boustrophedon(region, self.swath_m, angle_rad=angle, start=here)
-            if not sweep:
-                log.warning("AOI %s lies entirely within the KOZ margins; it is not swept", aoi_id)
-                continue
-            try:
-                transit = self.navigator.path(here, sweep[0])
-                legs_here = self._sweep(sweep)
-            except NavigationError as exc:
-                log.warning("AOI %s is skipped: %s", aoi_id, exc)
-                continue
-            for p in transit[1:-1]:
-                add(p, TRANSIT)
-            add(sweep[0], aoi_id)
-            for p in legs_here:
-                add(p, aoi_id)
-            here = sweep[-1]
-        if not points:  # nothing to sweep: hold position
-            points.append(here0)
-            legs.append(TRANSIT)
-        return Plan(waypoints=tuple((x, y, z) for x, y in points), legs=tuple(legs))
+class LawnmowerPlanner(StagedPlanner):
+    """The paper's baseline: RandomOrder + BoustrophedonCoverage + the navigator; a new plan only when one is flown."""
 
-    def _sweep(self, sweep: list[Point2]) -> list[Point2]:
-        """The sweep after its first point, with joins that are not free routed through the navigator."""
-        out: list[Point2] = []
-        for a, b in zip(sweep, sweep[1:]):
-            if self.navigator.segment_free(a, b):
-                out.append(b)
-            else:
-                out.extend(self.navigator.path(a, b)[1:])
-        return out
+    def __init__(self, mission: Mission, navigator: Navigator, swath_m: float, rng: np.random.Generator) -> None:
+        super().__init__(RandomOrder(mission, rng), BoustrophedonCoverage(mission, navigator, swath_m), navigator,
+                         ReplanTriggers(plan_done=True))
+
+    @property
+    def order(self) -> tuple[str, ...]:
+        """The AOI order drawn at construction."""
+        assert isinstance(self.selection, RandomOrder)
+        return self.selection.order
+
+
+@planner("lawnmower")
+def lawnmower(context: PlannerContext) -> LawnmowerPlanner:
+    """The baseline: every AOI swept by a boustrophedon path, in a random order (seeded by `seed`)."""
+    return LawnmowerPlanner(context.mission, context.navigator, context.swath_m, np.random.default_rng(context.seed))
 
 
 def _check_swath(swath_m: float, headland_m: float) -> None:

@@ -1,10 +1,13 @@
-"""The planner protocol every coverage planner implements, and the plan it returns."""
+"""The planner protocol every planner implements, and the plan it returns."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+if TYPE_CHECKING:
+    from .state import PlanningState, ReplanTriggers
 
 TRANSIT = "transit"
 
@@ -30,6 +33,8 @@ class Plan:
 
 @runtime_checkable
 class Planner(Protocol):
-    """Plans the flight from the UAV's current 2D position."""
+    """Plans the flight from a typed planning state; `triggers` say when the loop should ask again."""
 
-    def plan(self, position: tuple[float, float]) -> Plan: ...
+    triggers: ReplanTriggers
+
+    def plan(self, state: PlanningState) -> Plan: ...

@@ -10,7 +10,7 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon, box
 
 from mission.generator import GeneratorRequest, generate_scenario
-from snac import LawnmowerPlanner, Navigator, Plan, Planner, boustrophedon, swath_width
+from snac import LawnmowerPlanner, Navigator, Plan, Planner, boustrophedon, prior_state, swath_width
 from snac.lawnmower import lane_angle, sweep_lanes
 
 TRACKING_ERROR_M = 1.5
@@ -126,7 +126,7 @@ def test_planner_on_generated_scenarios(seed: int) -> None:
     planner = LawnmowerPlanner(m, nav, swath_width(m.altitude_m), np.random.default_rng(seed))
     assert isinstance(planner, Planner)
     start = (m.start.x, m.start.y)
-    plan = planner.plan(start)
+    plan = planner.plan(prior_state(m, nav, start))
     assert isinstance(plan, Plan) and len(plan.waypoints) == len(plan.legs)
     assert all(w[2] == m.altitude_m for w in plan.waypoints)
     assert set(plan.legs) <= {"transit"} | {a.id for a in m.aois}
@@ -139,7 +139,7 @@ def test_planner_on_generated_scenarios(seed: int) -> None:
         poly = Polygon(aoi.polygon).buffer(1e-6)
         swept = [w[:2] for w, leg in zip(plan.waypoints, plan.legs) if leg == aoi.id]
         assert all(poly.covers(Point(p)) for p in swept) or nav.inflated.intersects(poly)
-    again = LawnmowerPlanner(m, nav, swath_width(m.altitude_m), np.random.default_rng(seed)).plan(start)
+    again = LawnmowerPlanner(m, nav, swath_width(m.altitude_m), np.random.default_rng(seed)).plan(prior_state(m, nav, start))
     assert again == plan
 
 
@@ -151,7 +151,7 @@ def test_planner_routes_sweeps_around_a_koz_inside_the_aoi() -> None:
                 aois=[AOI(id="a", polygon=[(-50, -40), (50, -40), (50, 40), (-50, 40)], priors={"e": 1.0})],
                 kozs=[KOZ(id="k", polygon=[(-5, -60), (5, -60), (5, 30), (-5, 30)])])
     nav = Navigator.for_mission(m)
-    plan = LawnmowerPlanner(m, nav, 15.0, np.random.default_rng(0)).plan((-200.0, 0.0))
+    plan = LawnmowerPlanner(m, nav, 15.0, np.random.default_rng(0)).plan(prior_state(m, nav, (-200.0, 0.0)))
     points = [(-200.0, 0.0), *(w[:2] for w in plan.waypoints)]
     koz = Polygon(m.kozs[0].polygon)
     _segments_clear(points, [koz])

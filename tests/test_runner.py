@@ -27,11 +27,10 @@ def short(seed: int = 50000, limit_s: float = 12.0):
 
 def test_presets_are_the_papers_rows() -> None:
     b, n = PRESETS["baseline"], PRESETS["neusis"]
-    assert (b.perception, b.projection, b.tracking, b.world_model, b.planner) == ("weak", "bbox_center", False, "off",
-                                                                                   "lawnmower")
-    assert (n.perception, n.projection, n.tracking, n.world_model) == ("default", "pointcloud", True, "bayesian")
+    assert (b.perception, b.projection, b.tracking, b.worldmodel.mode, b.planner) == (
+        "weak", "bbox_center", False, "none", "lawnmower")
+    assert (n.perception, n.projection, n.tracking, n.worldmodel.mode) == ("default", "pointcloud", True, "bayesian")
     assert b.tool_config().backends["find"] == "classical" and b.tool_config().backends["track"] == "none"
-    assert b.worldmodel_config().mode == "none" and n.worldmodel_config().mode == "bayesian"
     assert PRESETS["oracle"].tool_config().options["find/oracle"] == {"report_radius_m": 25.0}
 
 
@@ -39,8 +38,8 @@ def test_config_files_toml_and_json_with_a_preset_base(tmp_path: Path) -> None:
     (tmp_path / "mine.toml").write_text('preset = "baseline"\ncamera_hz = 4.0\n[worldmodel]\nreport_threshold = 0.8\n')
     c = load_config(str(tmp_path / "mine.toml"))
     assert c.name == "mine" and c.perception == "weak" and c.camera_hz == 4.0 and c.worldmodel.report_threshold == 0.8
-    (tmp_path / "j.json").write_text(json.dumps({"world_model": "naive"}))
-    assert load_config(str(tmp_path / "j.json")).world_model == "naive"
+    (tmp_path / "j.json").write_text(json.dumps({"worldmodel": {"mode": "naive"}}))
+    assert load_config(str(tmp_path / "j.json")).worldmodel.mode == "naive"
     (tmp_path / "bad.toml").write_text('camera_hz = "fast"\n')
     with pytest.raises(ConfigError, match="bad.toml: camera_hz"):
         load_config(str(tmp_path / "bad.toml"))

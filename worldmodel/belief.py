@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 from shapely import contains_xy
@@ -65,6 +66,12 @@ class CoverageMap:
         self.mark(cells)
         return cells
 
+    def snapshot(self) -> "CoverageMap":
+        """A read-only copy of the map (what the planner reads)."""
+        seen = self.seen.copy()
+        seen.setflags(write=False)
+        return CoverageMap(self.half_size_m, self.cell_m, self.max_range_m, self.stride_px, seen)
+
     def centres(self) -> tuple[np.ndarray, np.ndarray]:
         n = self.seen.shape[0]
         c = -self.half_size_m + (np.arange(n) + 0.5) * self.cell_m
@@ -94,6 +101,10 @@ class BeliefMap:
             out[a.id] = float(self.coverage.seen[m].mean()) if m.any() else 0.0
         return out
 
+    def snapshot(self, t: float, best_match: Mapping[str, Mapping[str, float]]) -> "AOIBeliefs":
+        """The belief map at time t as a typed, immutable value (what the planner reads)."""
+        return AOIBeliefs(t, self.beliefs(best_match), self.covered_fraction())
+
     def beliefs(self, best_match: Mapping[str, Mapping[str, float]]) -> dict[str, dict[str, float]]:
         """eoi -> aoi -> P(EOI in AOI); `best_match[eoi][aoi]` is M_a (missing: 0)."""
         f = self.covered_fraction()
@@ -110,3 +121,31 @@ class BeliefMap:
             z = sum(weights.values()) + rest
             out[e] = {a: (w / z if z > 0 else 0.0) for a, w in weights.items()}
         return out
+
+
+@dataclass(frozen=True)
+class AOIBeliefs:
+    """P(EOI in AOI) for every EOI and AOI at simulated time `t`, and the fraction of each AOI seen well."""
+
+    t: float
+    p: Mapping[str, Mapping[str, float]]
+    covered: Mapping[str, float]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "p", MappingProxyType({e: MappingProxyType(dict(a)) for e, a in self.p.items()}))
+        object.__setattr__(self, "covered", MappingProxyType(dict(self.covered)))
+
+    def of(self, eoi_id: str, aoi_id: str) -> float:
+        """P(the EOI is in the AOI) (0 for a pair the map does not hold)."""
+        return float(self.p.get(eoi_id, {}).get(aoi_id, 0.0))
+
+    def mass(self, aoi_id: str) -> float:
+        """The expected number of EOIs in an AOI: the sum of its beliefs over the EOIs."""
+        return float(sum(a.get(aoi_id, 0.0) for a in self.p.values()))
+
+    def max_change(self, other: "AOIBeliefs | None") -> float:
+        """The largest absolute difference of one belief between two maps (inf when there is no other)."""
+        if other is None:
+            return float("inf")
+        keys = {(e, a) for e, aois in self.p.items() for a in aois} | {(e, a) for e, aois in other.p.items() for a in aois}
+        return max((abs(self.of(e, a) - other.of(e, a)) for e, a in keys), default=0.0)

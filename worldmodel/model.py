@@ -11,7 +11,7 @@ Modes (the rows of the paper's Table III, plus "none" for the no-world-model bas
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -25,7 +25,7 @@ from mission.schema import Mission
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
 
 from .attributes import AttributeBelief, ConfusionModel, MeanScores, default_colour_model, default_type_model
-from .belief import BeliefMap, CoverageMap
+from .belief import AOIBeliefs, BeliefMap, CoverageMap
 from .kalman import GATE_CHI2_3D_99, PositionFilter
 from .knowledge import WorldKnowledge
 from .reasoning import DEFAULT_RULES, apply_rules
@@ -89,10 +89,14 @@ class WorldModel:
     """Objects, reports and beliefs of one mission (see the module docstring for the modes)."""
 
     def __init__(self, mission: Mission, knowledge: WorldKnowledge, config: WorldModelConfig | None = None,
-                 colour_model: ConfusionModel | None = None, type_model: ConfusionModel | None = None) -> None:
+                 colour_model: ConfusionModel | None = None, type_model: ConfusionModel | None = None,
+                 descriptions: Mapping[str, Description] | None = None) -> None:
+        """`descriptions` (EOI id -> parsed description) are parsed from the mission when not given."""
         self.config = c = config or WorldModelConfig()
         self.knowledge = knowledge
-        self.descriptions: dict[str, Description] = {e.id: parse_description(e.description) for e in mission.eois}
+        self.descriptions: dict[str, Description] = (
+            {e.id: descriptions[e.id] for e in mission.eois} if descriptions is not None
+            else {e.id: parse_description(e.description) for e in mission.eois})
         self.colour_model = colour_model or default_colour_model(c.colour_accuracy)
         self.type_model = type_model or default_type_model(c.type_accuracy)
         self.objects: dict[int, WorldObject] = {}
@@ -310,6 +314,6 @@ class WorldModel:
                     out[e][a.id] = max(out[e].get(a.id, 0.0), p)
         return out
 
-    def belief_map(self) -> dict[str, dict[str, float]]:
-        """P(EOI in AOI) per EOI and AOI (see worldmodel.belief)."""
-        return self.belief.beliefs(self.best_matches_by_aoi())
+    def belief_map(self) -> AOIBeliefs:
+        """P(EOI in AOI) per EOI and AOI now, with the AOIs' covered fractions (see worldmodel.belief)."""
+        return self.belief.snapshot(self.t, self.best_matches_by_aoi())

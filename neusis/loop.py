@@ -1,0 +1,269 @@
+"""The mission loop: `MissionLoop(env, assemble, observers)` owns simulated time and nothing else.
+
+    frame  = env.step(command)                  the environment is the only door to a world
+    obs    = agent.grid.process(frame)          programs in the sandbox, tools shared per frame
+    new    = agent.world_model.update(obs)      filtering, beliefs, online reports
+    every observer sees the tick                events, reports, metrics, pictures, progress
+    if a trigger fires (plan done, EOI reported, belief changed): command = agent.planner.plan(state)
+
+Observers are composed around the loop (as Gymnasium composes wrappers around an Env): behaviour
+is added by adding one, never by a flag in here. They receive immutable values and may not change
+what the agent sees.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+from grid import FrameObservations
+from mission.frame import Frame, Pose
+from mission.schema import Scenario
+from sim import Environment, FlyPath, Hover, StepResult
+from snac import BELIEF_CHANGED, EOI_REPORTED, PLAN_DONE, START, Plan, PlanningState
+from worldmodel import AOIBeliefs, Report, WorldModel
+
+if TYPE_CHECKING:
+    from .agent import Agent
+
+#: Components of the per-tick timing breakdown.
+COMPONENTS = ("render", "tools", "sandbox", "world_model", "planning")
+
+AgentFactory = Callable[[Scenario, Environment], "Agent"]  # (quoted: a type alias is evaluated)
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """How the loop runs a mission: camera rate, flight speed, and whether it ends when every EOI is reported."""
+
+    camera_hz: float = 2.0
+    speed_mps: float = 10.0
+    stop_when_all_reported: bool = True
+
+
+@dataclass(frozen=True)
+class RunStart:
+    """The mission as it starts: the scenario, the assembled agent, the UAV's pose and the first plan."""
+
+    scenario: Scenario
+    agent: Agent
+    pose: Pose
+    plan: Plan
+    seconds: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Planned:
+    """A new plan at simulated time t, made because of `trigger` (a name from `snac.TRIGGERS`)."""
+
+    t: float
+    plan: Plan
+    trigger: str
+    seconds: float = 0.0
+
+
+@dataclass(frozen=True)
+class Tick:
+    """One camera tick: the step (pose, KOZ events, collisions), the frame, GRiD's observations, the online
+    reports it caused, the world model after it, and the wall time of each component (s)."""
+
+    step: StepResult
+    frame: Frame
+    observations: FrameObservations
+    reports: tuple[Report, ...]
+    world_model: WorldModel
+    seconds: Mapping[str, float]
+    grid_s: float
+
+
+@dataclass(frozen=True)
+class RunEnd:
+    """How the mission ended: status (time_limit, all_reported, interrupted, error), why, at which simulated
+    time, after how many frames, with which reports; `loop_s` is the wall time of the frame loop alone."""
+
+    scenario: Scenario
+    status: str
+    reason: str | None
+    error: str | None
+    t: float
+    frames: int
+    online: tuple[Report, ...]
+    offline: tuple[Report, ...]
+    loop_s: float
+    agent: Agent | None
+
+
+@runtime_checkable
+class Observer(Protocol):
+    """Something composed around the loop; it sees every start, tick, plan and end, in that order."""
+
+    def on_start(self, start: RunStart) -> None: ...
+
+    def on_tick(self, tick: Tick) -> None: ...
+
+    def on_plan(self, planned: Planned) -> None: ...
+
+    def on_end(self, end: RunEnd) -> None: ...
+
+
+class LoopObserver:
+    """A convenient base: every hook does nothing, so an observer overrides only what it needs."""
+
+    def on_start(self, start: RunStart) -> None:
+        """The mission starts (the first plan is already commanded)."""
+
+    def on_tick(self, tick: Tick) -> None:
+        """One camera tick was processed."""
+
+    def on_plan(self, planned: Planned) -> None:
+        """A new plan was commanded."""
+
+    def on_end(self, end: RunEnd) -> None:
+        """The mission ended (always called, also after an error or an interruption)."""
+
+
+class MissionLoop:
+    """Runs one mission: reset the environment, assemble the agent, tick until the time limit, a stop
+    request, or (optionally) every EOI reported; observers see everything and `run` returns the end."""
+
+    def __init__(self, env: Environment, assemble: AgentFactory, observers: Sequence[Observer] = (),
+                 settings: LoopSettings = LoopSettings(), should_stop: Callable[[], str | None] | None = None) -> None:
+        self.env = env
+        self.assemble = assemble
+        self.observers = tuple(observers)
+        self.settings = settings
+        self._should_stop = should_stop
+        self._last_beliefs: AOIBeliefs | None = None
+
+    # ----------------------------------------------------------------------------------- helpers
+    def _time(self) -> float:
+        """Simulated time, 0 when the environment never started."""
+        try:
+            return float(self.env.time_s)
+        except Exception:  # noqa: BLE001 - not reset yet
+            return 0.0
+
+    def _stop_reason(self) -> str | None:
+        return self._should_stop() if self._should_stop is not None else None
+
+    def _state(self, agent: Agent, scenario: Scenario, position: tuple[float, float], trigger: str) -> PlanningState:
+        wm = agent.world_model
+        t = self._time()
+        beliefs = wm.belief_map()
+        self._last_beliefs = beliefs
+        return PlanningState(t, float(scenario.mission.time_limit_s) - t, position, self.settings.speed_mps,
+                             scenario.mission, beliefs, wm.coverage.snapshot(), tuple(wm.online), agent.navigator,
+                             trigger)
+
+    def _plan(self, agent: Agent, scenario: Scenario, position: tuple[float, float], trigger: str) -> Plan:
+        plan = agent.planner.plan(self._state(agent, scenario, position, trigger))
+        if plan.waypoints:
+            self.env.command(FlyPath(waypoints=tuple(plan.waypoints), speed_mps=self.settings.speed_mps))
+        else:
+            self.env.command(Hover())
+        return plan
+
+    def _trigger(self, agent: Agent, step: StepResult, reports: Sequence[Report]) -> str | None:
+        """The first trigger, of those the planner asks for, that fires now."""
+        want = agent.planner.triggers
+        if want.plan_done and step.idle:
+            return PLAN_DONE
+        if want.eoi_reported and reports:
+            return EOI_REPORTED
+        if want.belief_change is not None and \
+                agent.world_model.belief_map().max_change(self._last_beliefs) > want.belief_change:
+            return BELIEF_CHANGED
+        return None
+
+    # --------------------------------------------------------------------------------------- run
+    def run(self, scenario: Scenario) -> RunEnd:
+        """Fly the mission; every observer's `on_end` runs whatever happened."""
+        m = scenario.mission
+        agent: Agent | None = None
+        status, error, reason = "running", None, None
+        frames, loop_s = 0, 0.0
+        try:
+            t0 = time.perf_counter()
+            self.env.reset(scenario)
+            render_s = time.perf_counter() - t0
+            agent = self.assemble(scenario, self.env)
+            t0 = time.perf_counter()
+            plan = self._plan(agent, scenario, (m.start.x, m.start.y), START)
+            seconds = {"render": render_s,
+                       "planning": agent.setup_s.get("planning", 0.0) + time.perf_counter() - t0}
+            start = RunStart(scenario, agent, self.env.pose(), plan, seconds)
+            for o in self.observers:
+                o.on_start(start)
+            dt = 1.0 / self.settings.camera_hz
+            every = {e.id for e in m.eois}
+            loop_start = time.perf_counter()
+            while self.env.time_s + 1e-9 < m.time_limit_s:
+                reason = self._stop_reason()
+                if reason is not None:
+                    break
+                t0 = time.perf_counter()
+                step = self.env.step(min(dt, m.time_limit_s - self.env.time_s))
+                frame = self.env.frame()
+                t1 = time.perf_counter()
+                frames += 1
+                fo = agent.grid.process(frame)
+                t2 = time.perf_counter()
+                wm = agent.world_model
+                reports = wm.update(fo, wm.coverage.cells_seen_in(frame))
+                t3 = time.perf_counter()
+                inner = sum(fo.program_seconds.values())
+                tick = Tick(step, frame, fo, tuple(reports), wm,
+                            {"render": t1 - t0, "tools": inner, "sandbox": max(t2 - t1 - inner, 0.0),
+                             "world_model": t3 - t2}, t2 - t1)
+                for o in self.observers:
+                    o.on_tick(tick)
+                if self.settings.stop_when_all_reported and {r.eoi_id for r in wm.online} >= every:
+                    status = "all_reported"
+                    break
+                trigger = self._trigger(agent, step, reports)
+                if trigger is not None:
+                    t0 = time.perf_counter()
+                    plan = self._plan(agent, scenario, (step.pose.x, step.pose.y), trigger)
+                    planned = Planned(self.env.time_s, plan, trigger, time.perf_counter() - t0)
+                    for o in self.observers:
+                        o.on_plan(planned)
+                loop_s = time.perf_counter() - loop_start
+            if status == "running":
+                status = "interrupted" if reason is not None else "time_limit"
+        except Exception as exc:  # noqa: BLE001 - the observers must say what happened
+            status, error = "error", f"{type(exc).__name__}: {exc}"
+        except KeyboardInterrupt:  # a second Ctrl-C: stop now, in the middle of a step
+            status = "interrupted"
+            reason = reason or self._stop_reason() or "SIGINT"
+        wm = agent.world_model if agent is not None else None
+        end = RunEnd(scenario, status, reason, error, self._time(), frames,
+                     tuple(wm.online) if wm is not None else (), self._offline(wm), loop_s, agent)
+        try:
+            notify_end(self.observers, end)
+        finally:
+            if agent is not None:
+                agent.close()
+        return end
+
+    @staticmethod
+    def _offline(wm: WorldModel | None) -> tuple[Report, ...]:
+        if wm is None:
+            return ()
+        try:
+            return tuple(wm.offline_reports())
+        except Exception as exc:  # noqa: BLE001 - the online reports and the run files still count
+            print(f"neusis: warning: no offline reports: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return ()
+
+
+def notify_end(observers: Sequence[Observer], end: RunEnd) -> None:
+    """Tell every observer the run ended; one that fails is reported and the others still run."""
+    for o in observers:
+        try:
+            o.on_end(end)
+        except Exception as exc:  # noqa: BLE001 - one observer must never cost the others their files
+            print(f"neusis: warning: {type(o).__name__} failed at the end of the run: {type(exc).__name__}: {exc}",
+                  file=sys.stderr)

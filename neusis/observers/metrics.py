@@ -1,0 +1,89 @@
+"""`metrics.json`: success, precision/recall/F1 online and offline, search times, path, KOZ violations, timing."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from mission import atomic_write_text
+from mission.schema import Scenario
+from mission.scoring import score_reports
+
+from ..loop import COMPONENTS, LoopObserver, Planned, RunEnd, RunStart, Tick
+
+METRICS_FORMAT = "neusis-metrics/1"
+
+
+class MetricsObserver(LoopObserver):
+    """Follows the flight (path, KOZ entries, collisions, frames, time per component); scores and writes at the end."""
+
+    def __init__(self, path: Path, config_name: str) -> None:
+        self.path = path
+        self.config_name = config_name
+        self.wall0 = time.perf_counter()
+        self.seconds: dict[str, float] = {c: 0.0 for c in COMPONENTS}
+        self.path_xy: list[tuple[float, float]] = []
+        self.path_m = 0.0
+        self.koz_entries: list[dict[str, Any]] = []
+        self.collisions = 0
+        self.metrics: dict[str, Any] | None = None
+
+    def _add(self, seconds: dict[str, float] | Any) -> None:
+        for k, v in seconds.items():
+            self.seconds[k] = self.seconds.get(k, 0.0) + v
+
+    def on_start(self, start: RunStart) -> None:
+        self._add(start.seconds)
+        self.path_xy.append((start.pose.x, start.pose.y))
+
+    def on_tick(self, tick: Tick) -> None:
+        self._add(tick.seconds)
+        p = tick.step.pose
+        self.path_m += math.dist(self.path_xy[-1], (p.x, p.y))
+        self.path_xy.append((p.x, p.y))
+        self.koz_entries += [{"koz": ev.koz_id, "t": ev.t, "x": ev.x, "y": ev.y}
+                             for ev in tick.step.koz_events if ev.entered]
+        self.collisions += len(tick.step.collisions)
+
+    def on_plan(self, planned: Planned) -> None:
+        self._add({"planning": planned.seconds})
+
+    def on_end(self, end: RunEnd) -> None:
+        self.metrics = mission_metrics(end.scenario, self.config_name, end, self.path_m, self.koz_entries,
+                                       self.collisions, self.seconds, time.perf_counter() - self.wall0)
+        atomic_write_text(self.path, json.dumps(self.metrics, indent=2) + "\n")
+
+
+def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: float, koz: list[dict[str, Any]],
+                    collisions: int, seconds: dict[str, float], wall_s: float) -> dict[str, Any]:
+    """The metrics document of a run (scored against the scenario's truth when it has one for every EOI)."""
+    n = len(scenario.mission.eois)
+    total = sum(seconds.values())
+    base = {"format": METRICS_FORMAT, "status": end.status, "error": end.error, "config": config_name,
+            "scenario_seed": scenario.world.seed, "weather": scenario.world.weather,
+            "time_of_day": scenario.world.time_of_day, "eois": n, "mission_time_s": round(end.t, 2),
+            "frames": end.frames, "path_length_m": round(path_m, 1), "koz_violations": len(koz), "koz_entries": koz,
+            "collisions": collisions, "wall_s": round(wall_s, 2),
+            "frames_per_s": round(end.frames / end.loop_s, 2) if end.loop_s > 0 else 0.0,
+            "component_s": {k: round(v, 2) for k, v in seconds.items()},
+            "component_share": {k: round(v / total, 3) if total else 0.0 for k, v in seconds.items()}}
+    if any(e.id not in scenario.truth for e in scenario.mission.eois):
+        return {**base, "scored": False, "success_rate": None, "online": None, "offline": None,
+                "search_time_s": [None] * max(4, n), "found": None}
+    on = score_reports(scenario, [r.to_eoi_report() for r in end.online])
+    off = score_reports(scenario, [r.to_eoi_report() for r in end.offline])
+    times = on.search_times()
+    return {
+        **base, "scored": True,
+        "success_rate": on.success_rate,
+        "online": {"precision": on.precision, "recall": on.recall, "f1": on.f1, "reports": on.n_reports,
+                   "correct": on.n_correct_reports},
+        "offline": {"precision": off.precision, "recall": off.recall, "f1": off.f1, "reports": off.n_reports,
+                    "correct": off.n_correct_reports, "success_rate": off.success_rate},
+        "search_time_s": [times[i] if i < len(times) else None for i in range(max(4, n))],
+        "found": on.found,
+    }
+
