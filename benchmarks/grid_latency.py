@@ -9,8 +9,8 @@ frame by frame so background load hits them alike:
            results shared within a frame, as in GRiD, so the difference is the sandbox's cost);
   sandbox  GRiD with the process sandbox (validation, restricted globals, timer, shared tool
            results, frames sent to the worker, candidates back, observations merged).
-Both run each program with its own tracker. Two tool sets: the default backends (CarNet + OC-SORT + point cloud) and the oracle (cheap tools,
-so the sandbox's own cost stands out). Prints medians; the overhead is sandbox minus direct per
+Both run each program with its own tracker. Two tool sets, from the run presets: `neusis` (CarNet +
+OC-SORT + point cloud) and `oracle` (cheap tools, so the sandbox's own cost stands out). Prints medians; the overhead is sandbox minus direct per
 frame, divided by the number of programs.
 """
 
@@ -27,16 +27,15 @@ import statistics  # noqa: E402
 import time  # noqa: E402
 from typing import Any
 
-from grid import Grid
 from mission import GeneratorRequest, generate_scenario
-from neusis.perception_eval import flight_poses, oracle_resources
-from reasoner import Candidate, Reasoner, Sandbox, SandboxConfig, ToolError
-from sim import BuiltinSimulator, SimConfig
-from tools import Detection, Registry, ToolConfig, Toolkit, ToolResources
+from mission.descriptions import parse_description
+from neusis.agent import make_environment, make_grid, tool_resources
+from neusis.flights import camera_frames, flight_poses
+from neusis.run_config import PRESETS
+from reasoner import Candidate, ToolError
+from tools import Detection, Toolkit
 
 DESCRIPTIONS = ["a red SUV", "a blue or green sedan", "a car that is not white", "a silver sedan"]
-ORACLE = ToolConfig(backends={t: "oracle" for t in ("find", "segment", "classify_object_attributes",
-                                                    "classify_object_types")})
 
 
 def memoised(kit: Toolkit, memo: dict[Any, Any], scope: str) -> dict[str, Any]:
@@ -78,24 +77,22 @@ def main() -> None:
     args = ap.parse_args()
 
     scenario = generate_scenario(GeneratorRequest(seed=args.seed))
-    sim = BuiltinSimulator(SimConfig(segmentation=True))
-    sim.reset(scenario)
-    poses = flight_poses(scenario)
-    frames = [sim.render(p) for p in poses[: args.frames]]
-    oracle_res = oracle_resources(sim)
-    sim.close()
-    registry = Registry.discover()
-    reasoner = Reasoner(registry)
+    oracle = PRESETS["oracle"]
+    env = make_environment(oracle)  # with ground truth, for the oracle tools
+    env.reset(scenario)
+    frames = list(camera_frames(env, flight_poses(scenario)[: args.frames]))
+    resources = {name: tool_resources(PRESETS[name], env) for name in ("neusis", "oracle")}
+    env.close()
     print(f"GRiD benchmark: seed {args.seed}, {len(frames)} frames at 320x240, {args.repeats} passes")
-    for label, tools, res in (("default backends", ToolConfig(), ToolResources()), ("oracle tools", ORACLE, oracle_res)):
+    for label, name in (("default backends", "neusis"), ("oracle tools", "oracle")):
+        config, res = PRESETS[name], resources[name]
         for n in (1, 2, 4):
-            descs = [(f"e{i + 1}", DESCRIPTIONS[i]) for i in range(n)]
-            with Sandbox(tools, res, SandboxConfig()) as sb:
-                grid = Grid.for_descriptions(descs, reasoner, sb)
-                kit = Toolkit(tools, res)
+            descs = {f"e{i + 1}": parse_description(DESCRIPTIONS[i]) for i in range(n)}
+            with make_grid(config, descs, res) as grid:
+                kit = Toolkit(config.tool_config(), res)
                 memo: dict[Any, Any] = {}
-                funcs = direct_runner(kit, [grid.active(e).code for e, _ in descs], memo)
-                queries = [grid.eois[e].query for e, _ in descs]
+                funcs = direct_runner(kit, [grid.active(e).code for e in descs], memo)
+                queries = [grid.eois[e].query for e in descs]
                 t_direct, t_grid, inner = [], [], []
                 for _ in range(args.repeats):
                     grid.reset()

@@ -2,15 +2,14 @@
 
     .venv/bin/python benchmarks/render.py [--seeds 50000,50001] [--frames 20] [--sizes 320x240,640x480]
 
-Frames are rendered along a flight over each scenario's AOIs at the mission altitude, with the
-default gimbal pitch, for every weather and time of day; all configurations run in one process,
+Frames are rendered along the scripted lawnmower flight over each scenario's AOIs (`neusis.flights`)
+at the mission altitude, with the default gimbal pitch, for every weather and time of day; all configurations run in one process,
 interleaved, so that the machine's background load affects them alike.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import statistics
 import time
 
@@ -18,25 +17,14 @@ import numpy as np
 
 from mission import GeneratorRequest, generate_scenario
 from mission.frame import CameraPose
+from neusis.arguments import DEFAULT_CONDITIONS as CONDITIONS
+from neusis.flights import flight_poses
 from sim import BuiltinSimulator, SimConfig
 
-CONDITIONS = [("clear", "day"), ("fog", "day"), ("rain", "day"), ("snow", "day"), ("clear", "dusk"),
-              ("clear", "night")]
-
-
-def flight_poses(scenario, n: int, pitch_rad: float) -> list[CameraPose]:
-    """n camera poses on a straight line from the start through the AOI centres, at cruise altitude."""
-    m = scenario.mission
-    pts = [np.array([m.start.x, m.start.y])] + [np.mean(np.array(a.polygon), axis=0) for a in m.aois]
-    seg = np.cumsum([0.0] + [float(np.linalg.norm(b - a)) for a, b in zip(pts, pts[1:])])
-    poses = []
-    for s in np.linspace(0.0, seg[-1], n):
-        i = min(int(np.searchsorted(seg, s, side="right")) - 1, len(pts) - 2)
-        f = (s - seg[i]) / max(seg[i + 1] - seg[i], 1e-9)
-        p = pts[i] + f * (pts[i + 1] - pts[i])
-        d = pts[i + 1] - pts[i]
-        poses.append(CameraPose.from_angles(float(p[0]), float(p[1]), m.altitude_m, math.atan2(d[1], d[0]), pitch_rad))
-    return poses
+def poses_along_flight(scenario, n: int) -> list[CameraPose]:
+    """n camera poses spread evenly along the scripted lawnmower flight (`neusis.flights`)."""
+    poses = flight_poses(scenario)
+    return [poses[int(i)] for i in np.linspace(0, len(poses) - 1, n).round()]
 
 
 def main() -> None:
@@ -59,7 +47,7 @@ def main() -> None:
                 t0 = time.perf_counter()
                 sims[(w, h)].reset(scenario)
                 resets.append(time.perf_counter() - t0)
-            poses = flight_poses(scenario, args.frames, math.radians(SimConfig().gimbal_pitch_deg))
+            poses = poses_along_flight(scenario, args.frames)
             for pose in poses:
                 for (w, h), sim in sims.items():  # interleave sizes
                     t0 = time.perf_counter()

@@ -11,7 +11,6 @@ Without `show_truth` nothing in the image depends on `scenario.truth`.
 from __future__ import annotations
 
 import math
-import os
 import textwrap
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence

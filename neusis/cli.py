@@ -14,6 +14,8 @@ from pydantic import ValidationError
 from mission import (GenerationError, GeneratorRequest, ScenarioError, generate_scenario, load_scenario,
                      resolve_world, save_scenario)
 
+from .arguments import TIMES_OF_DAY, WEATHERS
+
 EXIT_BAD_INPUT = 2
 
 
@@ -28,8 +30,8 @@ def _add_generate(sub: argparse._SubParsersAction) -> None:
                                    "arguments give byte-identical JSON. Seeds < 50000 are for training data, "
                                    "50000-59999 for the project's evaluation suites, >= 60000 are reserved.")
     p.add_argument("--seed", type=int, required=True, help="world and scenario seed")
-    p.add_argument("--weather", choices=["clear", "fog", "snow", "rain"], default="clear")
-    p.add_argument("--time-of-day", choices=["day", "dusk", "night"], default="day")
+    p.add_argument("--weather", choices=WEATHERS, default="clear")
+    p.add_argument("--time-of-day", choices=TIMES_OF_DAY, default="day")
     p.add_argument("--eois", type=int, default=None, help="number of EOIs, 1-4 (default: drawn from the seed)")
     p.add_argument("--aois", type=int, default=None, help="number of AOIs, 2-6 (default: drawn from the seed)")
     p.add_argument("--kozs", type=int, default=None, help="number of KOZs, 0-4 (default: drawn from the seed)")
@@ -122,9 +124,9 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
     p.add_argument("--hfov", type=float, default=90.0, help="horizontal field of view, degrees (default 90)")
-    p.add_argument("--weather", choices=["clear", "fog", "snow", "rain"], default=None,
+    p.add_argument("--weather", choices=WEATHERS, default=None,
                    help="override the scenario's weather")
-    p.add_argument("--time-of-day", choices=["day", "dusk", "night"], default=None,
+    p.add_argument("--time-of-day", choices=TIMES_OF_DAY, default=None,
                    help="override the scenario's time of day")
     p.add_argument("--no-noise", action="store_true", help="no sensor noise")
     p.set_defaults(func=_cmd_render)
@@ -155,7 +157,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     frame = sim.render(CameraPose.from_angles(x, y, z, yaw, pitch))
     ms = (time.perf_counter() - t0) * 1000
-    paths = write_frame_images(frame, Path(args.out), sim.object_names())
+    paths = write_frame_images(frame, Path(args.out), {o.seg_id: o.name for o in sim.truth_objects()})
     sim.close()
     print(f"rendered {args.width}x{args.height} {scenario.world.weather}/{scenario.world.time_of_day} "
           f"in {ms:.0f} ms -> {', '.join(str(p) for p in paths)}")

@@ -1,8 +1,8 @@
 """The perception benchmark (`neusis perception eval`): frame-level scores of tool configurations.
 
-Frames are rendered from evaluation seeds along a realistic flight: at the mission altitude with the
-default gimbal pitch, from the start to each AOI's centre and then a lawnmower sweep over that AOI,
-one frame every `STEP_M` metres (2 s of flight at 10 m/s). `--frames N` keeps N of those frames per
+Frames are rendered from evaluation seeds along the scripted lawnmower flight of `neusis.flights`
+(the mission's own planner stages: every AOI in order, swept with lanes 40 m apart, at the mission
+altitude with the default gimbal pitch), one frame every `STEP_M` metres (2 s of flight at 10 m/s). `--frames N` keeps N of those frames per
 seed and condition as windows of `--window` consecutive frames spread evenly along the flight (the
 tracker is reset at each window). Every configuration sees the same frames.
 
@@ -18,8 +18,9 @@ A detection is a true positive when its 3D point is within `MATCH_RADIUS_M` of a
 centre (greedy nearest first, one detection per car); a detection matched to a visible car below
 the pixel threshold is ignored (neither true nor false positive); the rest are false positives.
 
-Add a configuration by adding an entry to `PRESETS` (name -> (ToolConfig, description)); one whose
-backends or modules are not available is skipped with a note.
+The configurations are the run presets (`neusis.run_config.PRESETS`): each is evaluated with its
+`tool_config()`. One whose backends, modules, weights or checkpoints are not available is skipped
+with a note.
 """
 
 from __future__ import annotations
@@ -37,28 +38,25 @@ from typing import Any, TextIO
 
 import cv2
 import numpy as np
-from shapely.geometry import LineString, Polygon
 
 from mission import EVALUATION_SEEDS, GeneratorRequest, atomic_write_text, generate_scenario
-from mission.frame import CameraPose, Frame
+from mission.frame import Frame
 from mission.layout import CarSpec
-from mission.schema import Scenario
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
-from sim import BuiltinSimulator, SimConfig
+from sim import BuiltinSimulator, GroundTruth, SimConfig
 from tools.foundation import CheckpointError, ProbeError
 from tools.neural.runtime import WeightsError
 from tools.registry import Registry, RegistryError
-from tools.toolkit import ObjectInfo, ToolConfig, Toolkit, ToolResources
+from tools.toolkit import ToolConfig, Toolkit, ToolResources
 from tools.types import Detection, Mask, Point3D
 
-FORMAT = "neusis-perception-eval/1"
+from .agent import truth_resources
+from .arguments import (DEFAULT_CONDITIONS, TIMES_OF_DAY, WEATHERS, choices, conditions_from, names, parse_conditions,
+                        parse_seeds, parse_size, positive)
+from .flights import FRAME_INTERVAL_S, LANE_SPACING_M, SPEED_MPS, STEP_M, flight_poses, select_frames
+from .run_config import PRESETS
 
-#: Flight: 10 m/s, a frame every 2 s.
-SPEED_MPS = 10.0
-FRAME_INTERVAL_S = 2.0
-STEP_M = SPEED_MPS * FRAME_INTERVAL_S
-#: Distance between the lawnmower's lanes over an AOI (the camera sees ~75 m across at its centre).
-LANE_SPACING_M = 40.0
+FORMAT = "neusis-perception-eval/1"
 
 MATCH_RADIUS_M = 2.0
 MIN_GT_PIXELS = 10
@@ -69,149 +67,21 @@ RANGE_BANDS: tuple[tuple[str, float, float], ...] = (("0-30", 0.0, 30.0), ("30-6
 VISIBILITY_BANDS: tuple[tuple[str, float, float], ...] = (("<30%", 0.0, VISIBILITY_SPLIT),
                                                            (">=30%", VISIBILITY_SPLIT, math.inf))
 
-WEATHERS = ("clear", "fog", "rain", "snow")
-TIMES_OF_DAY = ("day", "dusk", "night")
-#: Conditions evaluated when neither --weather, --time-of-day nor --conditions is given.
-DEFAULT_CONDITIONS: tuple[tuple[str, str], ...] = (("clear", "day"), ("fog", "day"), ("rain", "day"),
-                                                   ("snow", "day"), ("clear", "dusk"), ("clear", "night"))
-
 #: The issue's targets, for the default backends: clear day, car >= 30 % visible, within 60 m.
 TARGETS = {"recall": 0.90, "colour_accuracy": 0.95, "type_accuracy": 0.95, "loc_median_m": 1.0,
            "latency_ms": 40.0}
 TARGET_CONDITION = "clear/day"
 TARGET_MAX_RANGE_M = 60.0
 
-_ORACLE = {"report_radius_m": 1000.0, "min_pixels": MIN_GT_PIXELS}
-
-#: Named tool configurations: name -> (ToolConfig, description). Add new ones here.
-_NEURAL = {"find": "neural", "segment": "neural", "classify_object_attributes": "neural",
-           "classify_object_types": "neural"}
-
-PRESETS: dict[str, tuple[ToolConfig, str]] = {
-    "neural": (
-        ToolConfig(backends={**_NEURAL, "track": "ocsort", "project_to_3d": "pointcloud"}),
-        "default: CarNet (simulator-trained masks, linear-probe colour and type), OC-SORT, point-cloud projection"),
-    "neural+bbox": (
-        ToolConfig(backends={**_NEURAL, "track": "ocsort", "project_to_3d": "bbox_center"}),
-        "CarNet with bbox-centre projection (the projection ablation)"),
-    "neural-notrack": (
-        ToolConfig(backends={**_NEURAL, "track": "none", "project_to_3d": "pointcloud"}),
-        "CarNet with tracking off"),
-    "classical+zeroshot": (
-        ToolConfig(backends={"find": "classical", "segment": "classical", "classify_object_attributes": "zeroshot",
-                             "classify_object_types": "zeroshot", "track": "ocsort", "project_to_3d": "pointcloud"}),
-        "untrained ablation: OpenCV depth-geometry detector and segmenter, CIELAB-prototype colour, "
-        "height-based type, OC-SORT, masked point-cloud projection"),
-    "classical+zeroshot+bbox": (
-        ToolConfig(backends={"find": "classical", "segment": "classical", "classify_object_attributes": "zeroshot",
-                             "classify_object_types": "zeroshot", "track": "none", "project_to_3d": "bbox_center"}),
-        "baseline: as classical+zeroshot with bbox-centre projection and tracking off"),
-    "oracle": (
-        ToolConfig(backends={"find": "oracle", "segment": "oracle", "classify_object_attributes": "oracle",
-                             "classify_object_types": "oracle", "track": "ocsort", "project_to_3d": "pointcloud"},
-                   options={f"{t}/oracle": dict(_ORACLE) for t in ("find", "segment", "classify_object_attributes",
-                                                                 "classify_object_types")}),
-        "ground-truth perception from the segmentation (every car with >= 10 visible pixels), OC-SORT, "
-        "point-cloud projection"),
-    "foundation": (
-        ToolConfig(backends={"find": "owlvit", "segment": "sam", "classify_object_attributes": "clip",
-                             "classify_object_types": "clip", "track": "ocsort", "project_to_3d": "pointcloud"}),
-        "foundation models from --checkpoint-dir (owlvit/, sam/, clip/): OWL-ViT find, SAM masks, zero-shot "
-        "CLIP colour and type, OC-SORT, point-cloud projection"),
-}
+#: The run presets evaluated by default (each with a distinct set of tools).
+DEFAULT_CONFIGS = ("neusis", "default-bbox", "default-notrack", "weak-wm", "baseline", "oracle", "foundation")
 
 
 class EvalError(ValueError):
     """Bad benchmark input (unknown configuration, seed outside the evaluation range...)."""
 
 
-# ----------------------------------------------------------------------------------------------- flight
-
-def _lawnmower(poly: Polygon, spacing_m: float) -> list[np.ndarray]:
-    """Lanes (pairs of points) parallel to the long side of the polygon's minimum rotated rectangle."""
-    rect = np.array(poly.minimum_rotated_rectangle.exterior.coords)[:4]
-    e0, e1 = rect[1] - rect[0], rect[2] - rect[1]
-    along, across = (e0, e1) if np.linalg.norm(e0) >= np.linalg.norm(e1) else (e1, e0)
-    la, lc = float(np.linalg.norm(along)), float(np.linalg.norm(across))
-    ua, uc = along / max(la, 1e-9), across / max(lc, 1e-9)
-    centre = rect.mean(axis=0)
-    n = max(1, math.ceil(lc / spacing_m))
-    lanes = []
-    for i in range(n):
-        off = (i + 0.5) * lc / n - lc / 2
-        mid = centre + off * uc
-        line = LineString([mid - (la / 2 + 1) * ua, mid + (la / 2 + 1) * ua]).intersection(poly)
-        if line.is_empty:
-            continue
-        pts = np.array([c for g in getattr(line, "geoms", [line]) for c in g.coords])
-        s = (pts - mid) @ ua
-        a, b = mid + s.min() * ua, mid + s.max() * ua
-        lanes.append([a, b] if i % 2 == 0 else [b, a])
-    return [p for lane in lanes for p in lane]
-
-
-def flight_path(scenario: Scenario, spacing_m: float = LANE_SPACING_M) -> np.ndarray:
-    """Waypoints (N x 2): the start, then for each AOI its centre and a lawnmower sweep over it."""
-    m = scenario.mission
-    pts: list[np.ndarray] = [np.array([m.start.x, m.start.y], dtype=np.float64)]
-    for aoi in m.aois:
-        poly = Polygon(aoi.polygon)
-        centre = np.array(poly.centroid.coords[0])
-        sweep = _lawnmower(poly, spacing_m)
-        if sweep:  # enter the sweep at the end nearest to where the UAV came from
-            options = [sweep, sweep[::-1]]
-            sweep = min(options, key=lambda s: float(np.linalg.norm(s[0] - pts[-1])))
-        pts += [centre] + sweep
-    out = [pts[0]]
-    for p in pts[1:]:
-        if np.linalg.norm(p - out[-1]) > 1e-6:
-            out.append(p)
-    return np.array(out)
-
-
-def flight_poses(scenario: Scenario, step_m: float = STEP_M, pitch_rad: float | None = None) -> list[CameraPose]:
-    """Camera poses every `step_m` metres along `flight_path`, at the mission altitude, facing the way flown."""
-    pitch = math.radians(SimConfig().gimbal_pitch_deg) if pitch_rad is None else pitch_rad
-    pts = flight_path(scenario)
-    z = scenario.mission.altitude_m
-    if len(pts) < 2:
-        return [CameraPose.from_angles(float(pts[0][0]), float(pts[0][1]), z, scenario.mission.start.yaw, pitch)]
-    seg = np.cumsum([0.0] + [float(np.linalg.norm(b - a)) for a, b in zip(pts, pts[1:])])
-    poses = []
-    for s in np.arange(0.0, seg[-1] + 1e-9, step_m):
-        i = min(int(np.searchsorted(seg, s, side="right")) - 1, len(pts) - 2)
-        f = (s - seg[i]) / max(seg[i + 1] - seg[i], 1e-9)
-        p = pts[i] + f * (pts[i + 1] - pts[i])
-        d = pts[i + 1] - pts[i]
-        poses.append(CameraPose.from_angles(float(p[0]), float(p[1]), z, math.atan2(d[1], d[0]), pitch))
-    return poses
-
-
-def select_frames(n_total: int, n: int, window: int) -> list[list[int]]:
-    """Windows of consecutive pose indices, n in all, spread evenly over the n_total poses."""
-    if n >= n_total:
-        return [list(range(n_total))] if n_total else []
-    window = max(1, window)
-    sizes = [window] * (n // window) + ([n % window] if n % window else [])
-    free = n_total - n
-    k = len(sizes)
-    out, used = [], 0
-    for i, size in enumerate(sizes):
-        start = used + (round(free * i / (k - 1)) if k > 1 else free // 2)
-        out.append(list(range(start, start + size)))
-        used += size
-    return out
-
-
 # ----------------------------------------------------------------------------------------------- ground truth
-
-def oracle_resources(sim: BuiltinSimulator) -> ToolResources:
-    """Segmentation id -> ObjectInfo (with the true type and colour of cars), for the oracle backends."""
-    cars = {c.id: c for c in sim.world.cars}
-    return ToolResources(objects={
-        o.id: ObjectInfo(o.name, o.kind, cars[o.name].type if o.kind == "car" else None,
-                         cars[o.name].color if o.kind == "car" else None) for o in sim.mesh.objects})
-
 
 @dataclass(frozen=True)
 class _CarTruth:
@@ -221,17 +91,17 @@ class _CarTruth:
     corners: np.ndarray  # the 3D box's 8 corners (8 x 3)
 
 
-def _car_truths(sim: BuiltinSimulator) -> dict[int, _CarTruth]:
-    cars = {c.id: c for c in sim.world.cars}
+def car_truths(env: GroundTruth) -> dict[int, _CarTruth]:
+    """Segmentation id -> the car's spec, box centre and 3D box corners, for every car of the world."""
     out = {}
-    for o in sim.mesh.objects:
-        if o.kind != "car":
+    for o in env.truth_objects():
+        if o.car is None:
             continue
-        c = cars[o.name]
+        c = o.car
         fp = np.array(c.footprint().exterior.coords)[:4]
         h = c.dimensions[2]
         corners = np.vstack([np.column_stack([fp, np.zeros(4)]), np.column_stack([fp, np.full(4, h)])])
-        out[o.id] = _CarTruth(o.id, c, np.array(c.centre, dtype=np.float64), corners)
+        out[o.seg_id] = _CarTruth(o.seg_id, c, np.array(c.centre, dtype=np.float64), corners)
     return out
 
 
@@ -473,12 +343,12 @@ def available_configs(names: Sequence[str], registry: Registry | None = None,
     """The named presets whose backends exist and load, and a reason for each one skipped."""
     unknown = [n for n in names if n not in PRESETS]
     if unknown:
-        raise EvalError(f"unknown configuration(s) {', '.join(unknown)}; known: {', '.join(PRESETS)}")
+        raise EvalError(f"unknown configuration(s) {', '.join(unknown)}; presets: {', '.join(PRESETS)}")
     base = registry or Registry.discover()
     ok: dict[str, ToolConfig] = {}
     skipped: dict[str, str] = {}
     for n in names:
-        cfg = PRESETS[n][0]
+        cfg = PRESETS[n].tool_config()
         try:
             reg = Registry.discover(extra=cfg.modules) if cfg.modules else base
         except RegistryError as exc:
@@ -505,10 +375,10 @@ def evaluate(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], frames
     """Run the benchmark; the results as a JSON-ready dict (see `format_tables`).
 
     `frames` per seed and condition, in windows of `window` consecutive frames `frame_interval_s`
-    seconds of flight (at SPEED_MPS) apart; `configs` names PRESETS entries (default all);
+    seconds of flight (at SPEED_MPS) apart; `configs` names run presets (default DEFAULT_CONFIGS);
     `checkpoint_dir` holds the foundation models' checkpoints."""
     t_start = time.perf_counter()
-    names = list(configs) if configs is not None else list(PRESETS)
+    names = list(configs) if configs is not None else list(DEFAULT_CONFIGS)
     bad = [s for s in seeds if s not in EVALUATION_SEEDS]
     if bad:
         raise EvalError(f"seed(s) {', '.join(map(str, bad))} are not evaluation seeds "
@@ -539,8 +409,8 @@ def evaluate(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], frames
             sim = BuiltinSimulator(sim_config)
             try:
                 sim.reset(scenario)
-                resources = dataclasses.replace(oracle_resources(sim), checkpoint_dir=checkpoint_dir)
-                truths = _car_truths(sim)
+                resources = dataclasses.replace(truth_resources(sim), checkpoint_dir=checkpoint_dir)
+                truths = car_truths(sim)
                 kits = {}
                 for n, cfg in chosen.items():
                     reg = Registry.discover(extra=cfg.modules) if cfg.modules else registry
@@ -589,8 +459,8 @@ def evaluate(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], frames
             "range_bands_m": [b[0] for b in RANGE_BANDS], "visibility_split": VISIBILITY_SPLIT,
             "colours": list(CAR_COLORS), "types": list(CAR_TYPES), "frames_rendered": n_frames,
         },
-        "configs": {n: {"description": PRESETS[n][1], "backends": choice.get(n, {}),
-                        "options": PRESETS[n][0].options} for n in chosen},
+        "configs": {n: {"description": PRESETS[n].description, "backends": choice.get(n, {}),
+                        "options": chosen[n].options} for n in chosen},
         "skipped": skipped,
         "results": results,
         "targets": {"condition": TARGET_CONDITION, "min_visibility": VISIBILITY_SPLIT,
@@ -743,79 +613,6 @@ def write_results(res: dict[str, Any], out: Path) -> list[Path]:
 
 # ----------------------------------------------------------------------------------------------- command line
 
-def parse_seeds(text: str) -> list[int]:
-    """'50000..50003' (inclusive), '50000,50002' or a mix of both."""
-    out: list[int] = []
-    try:
-        for part in text.split(","):
-            part = part.strip()
-            if ".." in part:
-                a, b = (int(v) for v in part.split(".."))
-                if b < a:
-                    raise argparse.ArgumentTypeError(f"empty seed range '{part}'")
-                out += range(a, b + 1)
-            elif part:
-                out.append(int(part))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not seeds such as 50000..50003 or 50000,50001") from None
-    if not out:
-        raise argparse.ArgumentTypeError("no seeds given")
-    return list(dict.fromkeys(out))
-
-
-def _choices(allowed: Sequence[str]) -> Callable[[str], list[str]]:
-    def parse(text: str) -> list[str]:
-        items = [v.strip() for v in text.split(",") if v.strip()]
-        bad = [v for v in items if v not in allowed]
-        if bad or not items:
-            raise argparse.ArgumentTypeError(f"'{text}': choose from {', '.join(allowed)} (comma-separated)")
-        return list(dict.fromkeys(items))
-    return parse
-
-
-def parse_conditions(text: str) -> list[tuple[str, str]]:
-    """A WEATHER/TIME comma list (e.g. clear/day,fog/day) as (weather, time) pairs, for argparse."""
-    out = []
-    for part in (p.strip() for p in text.split(",") if p.strip()):
-        w, _, t = part.partition("/")
-        if w not in WEATHERS or t not in TIMES_OF_DAY:
-            raise argparse.ArgumentTypeError(f"'{part}' is not WEATHER/TIME such as fog/day "
-                                             f"(weather: {', '.join(WEATHERS)}; time: {', '.join(TIMES_OF_DAY)})")
-        out.append((w, t))
-    if not out:
-        raise argparse.ArgumentTypeError("no conditions given")
-    return list(dict.fromkeys(out))
-
-
-def _parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not WIDTHxHEIGHT such as 320x240") from None
-    if not (8 <= w <= 4096 and 8 <= h <= 4096):
-        raise argparse.ArgumentTypeError(f"size {text} is outside 8x8..4096x4096")
-    return w, h
-
-
-def _positive(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
-    return v
-
-
-def conditions_from(args: argparse.Namespace) -> list[tuple[str, str]]:
-    """--conditions, else the product of --weather and --time-of-day, else DEFAULT_CONDITIONS."""
-    if args.conditions:
-        return list(args.conditions)
-    if args.weather is None and args.time_of_day is None:
-        return list(DEFAULT_CONDITIONS)
-    return [(w, t) for w in (args.weather or ["clear"]) for t in (args.time_of_day or ["day"])]
-
-
 def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add the `eval` subcommand (for `neusis perception eval`); its func returns the exit code."""
     p = subparsers.add_parser(
@@ -829,24 +626,24 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.Argument
                     "results.json and results.md.")
     p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("50000..50003"),
                    help="evaluation seeds: A..B (inclusive) and/or a comma list (default 50000..50003)")
-    p.add_argument("--weather", type=_choices(WEATHERS), default=None,
+    p.add_argument("--weather", type=choices(WEATHERS), default=None,
                    help=f"comma list of {', '.join(WEATHERS)} (crossed with --time-of-day)")
-    p.add_argument("--time-of-day", type=_choices(TIMES_OF_DAY), default=None,
+    p.add_argument("--time-of-day", type=choices(TIMES_OF_DAY), default=None,
                    help=f"comma list of {', '.join(TIMES_OF_DAY)} (crossed with --weather)")
     p.add_argument("--conditions", type=parse_conditions, default=None,
                    help="explicit WEATHER/TIME list, e.g. clear/day,fog/day,clear/night (overrides --weather "
                         "and --time-of-day; default without any of the three: "
                         + ",".join(f"{w}/{t}" for w, t in DEFAULT_CONDITIONS) + ")")
-    p.add_argument("--frames", type=_positive, default=40, help="frames per seed and condition (default 40)")
-    p.add_argument("--window", type=_positive, default=10,
+    p.add_argument("--frames", type=positive, default=40, help="frames per seed and condition (default 40)")
+    p.add_argument("--window", type=positive, default=10,
                    help="consecutive frames per window; the tracker restarts at each window (default 10)")
-    p.add_argument("--configs", type=lambda t: [v.strip() for v in t.split(",") if v.strip()], default=None,
-                   help=f"comma list of configurations (default all: {', '.join(PRESETS)})")
-    p.add_argument("--size", type=_parse_size, default=(320, 240), help="frame size WIDTHxHEIGHT (default 320x240)")
+    p.add_argument("--configs", type=names, default=None,
+                   help=f"comma list of run presets (default {', '.join(DEFAULT_CONFIGS)}; all: {', '.join(PRESETS)})")
+    p.add_argument("--size", type=parse_size, default=(320, 240), help="frame size WIDTHxHEIGHT (default 320x240)")
     p.add_argument("--frame-interval", type=float, default=FRAME_INTERVAL_S, metavar="SECONDS",
                    help=f"seconds of flight at {SPEED_MPS:g} m/s between frames (default {FRAME_INTERVAL_S:g}: "
                         f"every {STEP_M:g} m)")
-    p.add_argument("--render-threads", type=_positive, default=2, help="renderer threads (default 2)")
+    p.add_argument("--render-threads", type=positive, default=2, help="renderer threads (default 2)")
     p.add_argument("--checkpoint-dir", type=Path, default=None,
                    help="directory with the foundation models' checkpoints (owlvit/, sam/, clip/) for the "
                         "'foundation' configuration")

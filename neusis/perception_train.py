@@ -1,11 +1,14 @@
 """`neusis train perception`: render training frames, train CarNet, fit the linear probes, save weights.
 
 Data recipe: scenarios from training seeds (below 50000, disjoint from every evaluation seed), the
-six weather/light conditions in turn, frames every 20 m along the evaluation's flight pattern
-(start -> AOIs -> lawnmower over each) at the mission altitude and the default gimbal pitch, plus
-a random jitter of altitude (20-40 m), yaw and pitch so that the network sees other views too.
-Labels come from the simulator's instance segmentation. Everything is seeded: the same command
-gives the same data; training and the probes are seeded (bit-identical results also need one torch thread).
+six weather/light conditions in turn, frames every 20 m along the scripted lawnmower flight of
+`neusis.flights` (the mission's planner stages) at the mission altitude and the default gimbal
+pitch, plus a random jitter of altitude (20-40 m), yaw and pitch so that the network sees other
+views too. Labels come from the simulator's ground truth (instance segmentation and car list).
+Everything is seeded: the same command gives the same data; training and the probes are seeded
+(bit-identical results also need one torch thread). The shipped weights were trained on the
+flight pattern before it was unified with the planner (start -> each AOI's centre -> its own
+lawnmower, commit 6336bca); these defaults now render other frames of the same recipe.
 """
 
 from __future__ import annotations
@@ -32,15 +35,13 @@ from tools.neural.model import CarNet
 from tools.neural.runtime import PROBE_LABELS, WEIGHTS_FORMAT, CarNetRuntime, network_input
 from tools.toolkit import WEIGHTS_DIR
 
-from .perception_eval import flight_poses
-
-CONDITIONS = (("clear", "day"), ("fog", "day"), ("rain", "day"), ("snow", "day"), ("clear", "dusk"),
-              ("clear", "night"))
+from .arguments import DEFAULT_CONDITIONS as CONDITIONS
+from .flights import flight_poses
 
 
 @dataclass(frozen=True)
 class TrainSettings:
-    """What `neusis train perception` does; the defaults made the shipped weights."""
+    """What `neusis train perception` does (the shipped weights' recipe; see the module docstring)."""
 
     seeds: tuple[int, ...] = tuple(range(0, 64))
     frames_per_seed: int = 30
@@ -90,8 +91,7 @@ def training_views(s: TrainSettings) -> Iterator[TrainingView]:
         sim = BuiltinSimulator(SimConfig(width=s.width, height=s.height, segmentation=True))
         try:
             sim.reset(scenario)
-            cars = {c.id: c for c in sim.world.cars}
-            car_of = {o.id: (cars[o.name].type, cars[o.name].color) for o in sim.mesh.objects if o.kind == "car"}
+            car_of = {o.seg_id: (o.car.type, o.car.color) for o in sim.truth_objects() if o.car is not None}
             poses = flight_poses(scenario)
             pick = rng.choice(len(poses), size=min(s.frames_per_seed, len(poses)), replace=False)
             for i in sorted(int(p) for p in pick):

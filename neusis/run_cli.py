@@ -7,7 +7,6 @@ import csv
 import io
 import json
 import math
-import os
 import statistics
 import subprocess
 import sys
@@ -19,7 +18,7 @@ from typing import Any
 
 from mission import EVALUATION_SEEDS, GeneratorRequest, ScenarioError, atomic_write_text, generate_scenario, load_scenario
 
-from .perception_eval import parse_seeds
+from .arguments import TIMES_OF_DAY, WEATHERS, parse_seeds
 from .reason_cli import add_llm_options, llm_settings
 from .run_config import PRESETS, ConfigError, RunConfig, load_config
 
@@ -46,8 +45,8 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--scenario", help="a scenario file")
     src.add_argument("--seed", type=int, help="generate the scenario of this seed")
-    p.add_argument("--weather", choices=["clear", "fog", "rain", "snow"], help="with --seed")
-    p.add_argument("--time-of-day", choices=["day", "dusk", "night"], help="with --seed")
+    p.add_argument("--weather", choices=WEATHERS, help="with --seed")
+    p.add_argument("--time-of-day", choices=TIMES_OF_DAY, help="with --seed")
     p.add_argument("--config", default="neusis", help=f"preset ({', '.join(PRESETS)}) or a .toml/.json file "
                                                       "(default neusis)")
     add_llm_options(p, default=None)

@@ -54,6 +54,8 @@ class RunConfig(BaseModel):
                                                           "(ground truth), foundation (OWL-ViT, SAM, CLIP checkpoints)")
     projection: Literal["pointcloud", "bbox_center"] = "pointcloud"
     tracking: bool = True
+    tools: ToolConfig = Field(default_factory=ToolConfig, description="backends, options and tool modules laid over "
+                                                                      "the perception's choice (your own tools)")
     planner: str = Field("lawnmower", description="a registered planner (snac.planners(); `plugins` may add more)")
     planner_options: dict[str, Any] = Field(default_factory=dict, description="passed to the planner's factory")
     environment: str = Field("builtin", description="a registered environment (the built-in simulator)")
@@ -106,7 +108,8 @@ class RunConfig(BaseModel):
             options = {f"{t}/oracle": {"report_radius_m": self.oracle_radius_m} for t in b}
         b["track"] = "ocsort" if self.tracking else "none"
         b["project_to_3d"] = self.projection
-        return ToolConfig(backends=b, options=options)
+        return ToolConfig(backends={**b, **self.tools.backends}, options={**options, **self.tools.options},
+                          modules=list(self.tools.modules))
 
 
 def _preset(name: str, description: str, mode: str | None = None, **fields: object) -> RunConfig:

@@ -1,10 +1,11 @@
 """`neusis worldmodel eval`: the world-model ablation (the paper's Table III) on recorded GRiD observation streams.
 
-Recording: for each evaluation seed and weather/light condition, a scripted lawnmower flight
-(start -> each AOI, lawnmower over it, at the mission altitude and 10 m/s, a frame every 0.5 s,
-until the time limit) through the built-in simulator; GRiD (the synthesizer's programs, default
-tool backends, process sandbox) turns each frame into observations, and the ground cells each
-frame sees are kept for the belief map. Streams are saved, so configurations are compared on the
+Recording: for each evaluation seed and weather/light condition, the scripted lawnmower flight of
+`neusis.flights` (every AOI in order, swept by the planner's boustrophedon stage, at the mission
+altitude and 10 m/s, a frame every 0.5 s, until the time limit) through the configuration's
+environment; GRiD as the configuration builds it (`--config`, default the `neusis` preset: its
+tools, the reasoner's programs, the process sandbox) turns each frame into observations, and the
+ground cells each frame sees are kept for the belief map. Streams are saved, so configurations are compared on the
 very same observations. Evaluation: each world-model mode replays every stream; online reports
 (all of them, updates included) and the offline report (best candidate per EOI) are scored with
 the 5 m rule. Counts are pooled over runs: F1 from the pooled precision and recall.
@@ -24,18 +25,19 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from grid import FrameObservations, Grid
+from grid import FrameObservations
 from mission import EVALUATION_SEEDS, GeneratorRequest, atomic_write_text, generate_scenario
 from mission.io import atomic_write
 from mission.schema import Scenario
 from mission.scoring import score_reports
-from reasoner import Reasoner, Sandbox, SandboxConfig
-from sim import BuiltinSimulator, SimConfig
-from tools import Registry, ToolConfig
+from sim import CameraViews
 from worldmodel import CoverageMap, Report, WorldKnowledge, WorldModel, WorldModelConfig
 from worldmodel.reports import reports_document as reports_json
 
-from .perception_eval import DEFAULT_CONDITIONS, flight_poses, parse_conditions, parse_seeds
+from .agent import make_environment, make_grid, parse_descriptions, tool_resources
+from .arguments import DEFAULT_CONDITIONS, parse_conditions, parse_seeds
+from .flights import camera_frames, flight_poses
+from .run_config import PRESETS, ConfigError, RunConfig, load_config
 
 MODES = ("reasoning", "naive", "bayesian")
 LABELS = {"none": "no world model", "reasoning": "world reasoning only", "naive": "+ naive accumulation",
@@ -69,29 +71,28 @@ class Stream:
 
 
 def record(seed: int, weather: str, time_of_day: str, frames: int | None = None,
-           tools: ToolConfig | None = None, log: TextIO | None = None) -> Stream:
-    """Fly the scripted lawnmower over one scenario and record GRiD's observations."""
+           config: RunConfig = PRESETS["neusis"], log: TextIO | None = None, cache_dir: str | None = None) -> Stream:
+    """Fly the scripted lawnmower over one scenario and record the configuration's GRiD observations."""
     t0 = time.perf_counter()
     scenario = generate_scenario(GeneratorRequest(seed=seed, weather=weather, time_of_day=time_of_day))  # type: ignore[arg-type]
-    sim = BuiltinSimulator(SimConfig())
+    env = make_environment(config)
     try:
-        sim.reset(scenario)
-        maps = sim.prior_maps()
+        if not isinstance(env, CameraViews):
+            raise ConfigError(f"environment {config.environment!r} cannot render free camera views "
+                              f"(sim.CameraViews), which the scripted flights need")
+        env.reset(scenario)
+        maps = env.prior_maps()
         poses = flight_poses(scenario, step_m=SPEED_MPS * FRAME_DT_S)
         limit = int(scenario.mission.time_limit_s / FRAME_DT_S)
         poses = poses[: min(limit, frames or limit)]
         coverage = CoverageMap(scenario.world.size_m / 2)
         out, cells = [], []
-        with Sandbox(tools or ToolConfig(), config=SandboxConfig()) as sb:
-            grid = Grid.for_descriptions([(e.id, e.description) for e in scenario.mission.eois],
-                                         Reasoner(Registry.discover()), sb)
-            for i, pose in enumerate(poses):
-                frame = sim.render(pose)
-                frame = type(frame)(**{**frame.__dict__, "index": i, "t": i * FRAME_DT_S})
+        with make_grid(config, parse_descriptions(scenario), tool_resources(config, env), cache_dir) as grid:
+            for frame in camera_frames(env, poses, FRAME_DT_S):
                 out.append(grid.process(frame))
                 cells.append(coverage.cells_seen_in(frame))
     finally:
-        sim.close()
+        env.close()
     s = Stream(scenario, f"{weather}/{time_of_day}", out, cells, maps, time.perf_counter() - t0)
     if log:
         n_obs = sum(len(f.observations) for f in out)
@@ -182,6 +183,9 @@ def add_worldmodel_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--conditions", type=parse_conditions, default=",".join(f"{w}/{t}" for w, t in DEFAULT_CONDITIONS),
                    help="WEATHER/TIME list (default all six)")
     p.add_argument("--frames", type=int, default=None, help="cap on frames per flight (default: the time limit)")
+    p.add_argument("--config", default="neusis", help="the preset or configuration file whose perception records "
+                                                      "the streams (default neusis)")
+    p.add_argument("--cache-dir", help="program cache folder (else $NEUSIS_CACHE_DIR, else cache/)")
     p.add_argument("--out", type=Path, default=Path("runs/worldmodel-eval"),
                    help="folder for streams/, reports/ and results (default runs/worldmodel-eval)")
     p.add_argument("--rerecord", action="store_true", help="record the streams again even if saved ones exist")
@@ -194,16 +198,22 @@ def cmd_eval(args: argparse.Namespace) -> int:
         print(f"neusis: error: seed(s) {bad} are not evaluation seeds ({EVALUATION_SEEDS.start}-"
               f"{EVALUATION_SEEDS.stop - 1})", file=sys.stderr)
         return 2
+    try:
+        config = load_config(args.config)
+    except ConfigError as exc:
+        print(f"neusis: error: {exc}", file=sys.stderr)
+        return 2
     conds = args.conditions
     t0 = time.perf_counter()
     streams = []
     for seed in args.seeds:
         for w, t in conds:
-            path = args.out / "streams" / f"{seed}-{w}-{t}{'' if args.frames is None else f'-{args.frames}f'}.pkl"
+            path = args.out / "streams" / (f"{seed}-{w}-{t}{'' if args.frames is None else f'-{args.frames}f'}"
+                                           f"{'' if config.name == 'neusis' else '-' + config.name}.pkl")
             if path.is_file() and not args.rerecord:
                 streams.append(Stream.load(path))
                 continue
-            s = record(seed, w, t, args.frames, log=sys.stderr)
+            s = record(seed, w, t, args.frames, config, log=sys.stderr, cache_dir=args.cache_dir)
             s.save(path)
             streams.append(s)
     res = evaluate(streams, out=args.out)

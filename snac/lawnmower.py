@@ -142,6 +142,17 @@ class RandomOrder:
         return [AOIVisit(a) for a in self.order]
 
 
+class ListedOrder:
+    """Selection: every AOI, in the mission's order (the scripted flights of the evaluations)."""
+
+    def __init__(self, mission: Mission) -> None:
+        self.order: tuple[str, ...] = tuple(a.id for a in mission.aois)
+
+    def select(self, state: PlanningState) -> list[AOIVisit]:
+        """The mission's AOIs in their listed order, each swept whole."""
+        return [AOIVisit(a) for a in self.order]
+
+
 class BoustrophedonCoverage:
     """Coverage: a boustrophedon sweep of each AOI outside the navigator's inflated KOZs, lanes along its long side."""
 

@@ -6,11 +6,11 @@ import math
 
 import pytest
 
-import mission
+
 from grid import EOIProgram, FrameObservations, Grid
 from mission.descriptions import parse_description
 from mission.frame import CameraPose
-from neusis.perception_eval import oracle_resources
+from neusis.agent import truth_resources
 from reasoner import Program, Reasoner, Sandbox, SandboxConfig, synthesize
 from sim import BuiltinSimulator, SimConfig
 from tools import Registry, ToolConfig
@@ -28,10 +28,9 @@ def scene():
     scenario = bare_scenario(cars)
     sim = BuiltinSimulator(SimConfig(segmentation=True))
     sim.reset(scenario)
-    frames = [sim.render(CameraPose.from_angles(-2.0 + 0.3 * k, 0.0, 16.0, 0.2, -math.atan2(16.0, 12.0)))
-              for k in range(3)]
-    frames = [mission.Frame(**{**f.__dict__, "index": k, "t": 0.5 * k}) for k, f in enumerate(frames)]
-    resources = oracle_resources(sim)
+    frames = [sim.render(CameraPose.from_angles(-2.0 + 0.3 * k, 0.0, 16.0, 0.2, -math.atan2(16.0, 12.0)),
+                         t=0.5 * k, index=k) for k in range(3)]
+    resources = truth_resources(sim)
     sim.close()
     return frames, resources
 

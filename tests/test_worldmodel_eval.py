@@ -13,8 +13,8 @@ from worldmodel import WorldModelConfig
 
 
 @pytest.fixture(scope="module")
-def stream() -> Stream:
-    return record(50000, "clear", "day", frames=16)
+def stream(tmp_path_factory: pytest.TempPathFactory) -> Stream:
+    return record(50000, "clear", "day", frames=16, cache_dir=str(tmp_path_factory.mktemp("cache")))
 
 
 def test_a_recording_round_trips_and_holds_grid_output(stream: Stream, tmp_path: Path) -> None:
