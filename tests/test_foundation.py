@@ -291,7 +291,7 @@ def test_openclip_without_the_package_says_how_to_install_it(tmp_path: Path) -> 
 def test_perception_eval_skips_the_foundation_preset_without_checkpoints(checkpoints: Path) -> None:
     from neusis.perception_eval import available_configs
 
-    ok, skipped = available_configs(["foundation", "classical+zeroshot"])
-    assert list(ok) == ["classical+zeroshot"] and "find/owlvit" in skipped["foundation"]
+    ok, skipped = available_configs(["foundation", "weak-wm"])
+    assert list(ok) == ["weak-wm"] and "find/owlvit" in skipped["foundation"]
     ok, skipped = available_configs(["foundation"], checkpoint_dir=checkpoints)
     assert list(ok) == ["foundation"] and not skipped
