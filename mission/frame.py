@@ -1,4 +1,6 @@
-"""Sensor data types: UAV pose, camera intrinsics and pose, and the Frame every tool consumes."""
+"""Sensor data types: UAV pose, camera intrinsics and pose, and the Frame every tool consumes.
+
+The pinhole maths over them (rays, back-projection, projection) lives in `mission.camera`."""
 
 from __future__ import annotations
 

@@ -11,6 +11,7 @@ import numpy as np
 from embreex import rtcore_scene as rtcs
 from embreex.mesh_construction import TriangleMesh
 
+from mission.camera import pixel_rays
 from mission.frame import CameraIntrinsics, CameraPose
 
 from .lighting import Conditions
@@ -177,9 +178,7 @@ class Renderer:
     def _camera_rays(self, intr: CameraIntrinsics) -> np.ndarray:
         """Camera-frame rays with unit z (so that the hit distance is planar depth), one per pixel."""
         if intr not in self._rays:
-            u, v = np.meshgrid(np.arange(intr.width) + 0.5, np.arange(intr.height) + 0.5)
-            d = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1)
-            self._rays[intr] = d.reshape(-1, 3).astype(np.float32)
+            self._rays[intr] = pixel_rays(intr).reshape(-1, 3).astype(np.float32)
         return self._rays[intr]
 
     def render(self, camera: CameraPose, intr: CameraIntrinsics, frame_index: int = 0,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mission.camera import backproject
 from mission.frame import Frame
 
 from .types import Detection, Mask, Point3D
@@ -14,14 +15,6 @@ DEPTH_NOISE_REL = 0.01
 PIXEL_NOISE_PX = 1.0
 #: Spread (m) between the visible surface's mean and the object's centre.
 SURFACE_BIAS_M = 0.6
-
-
-def backproject(frame: Frame, u: np.ndarray, v: np.ndarray, depth: np.ndarray) -> np.ndarray:
-    """ENU points (N x 3) of pixel centres (u + 0.5, v + 0.5) at planar depths `depth` (m)."""
-    k = frame.intrinsics
-    rays = np.stack([(np.asarray(u) + 0.5 - k.cx) / k.fx, (np.asarray(v) + 0.5 - k.cy) / k.fy,
-                     np.ones(np.shape(u))], axis=-1)
-    return frame.camera.position + (rays * np.asarray(depth, dtype=np.float64)[:, None]) @ frame.camera.rotation.T
 
 
 def _ray_covariance(frame: Frame, centre: np.ndarray, range_m: float, extra_along: float = 0.0) -> np.ndarray:
@@ -71,10 +64,10 @@ def project_pointcloud(frame: Frame, mask: Mask, max_points: int = 4000) -> Poin
     near = np.median(d[d <= np.median(d)])
     mad = np.median(np.abs(d - near)) * 1.4826
     inlier = np.abs(d - near) <= max(1.5, 3.0 * mad)
-    pts = backproject(frame, u[inlier], v[inlier], d[inlier])
+    pts = backproject(frame.camera, frame.intrinsics, u[inlier], v[inlier], d[inlier])
     centre = robust_centre(pts)
     pick = np.linspace(0, len(d) - 1, min(SAMPLES, len(d))).astype(np.int64)
-    samples = backproject(frame, u[pick], v[pick], d[pick]).astype(np.float32)
+    samples = backproject(frame.camera, frame.intrinsics, u[pick], v[pick], d[pick]).astype(np.float32)
     spread = np.cov(pts.T) / len(pts) if len(pts) > 3 else np.zeros((3, 3))
     cov = _ray_covariance(frame, centre, float(np.median(d[inlier]))) + spread
     return Point3D(centre, cov, n_points=int(len(pts)), method="pointcloud",
@@ -101,6 +94,6 @@ def project_bbox_center(frame: Frame, detection: Detection) -> Point3D:
         i = int(np.argmin((vv + max(y0, 0) - v) ** 2 + (uu + max(x0, 0) - u) ** 2))
         v, u = int(vv[i] + max(y0, 0)), int(uu[i] + max(x0, 0))
         d = float(frame.depth[v, u])
-    p = backproject(frame, np.array([u]), np.array([v]), np.array([d]))[0]
+    p = backproject(frame.camera, frame.intrinsics, np.array([u]), np.array([v]), np.array([d]))[0]
     cov = _ray_covariance(frame, p, d, extra_along=1.0)
     return Point3D(p, cov, n_points=1, method="bbox_center")

@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from shapely import contains_xy
 
+from mission.camera import backproject
 from mission.frame import Frame
-from tools.projection import backproject
 
 from .knowledge import WorldKnowledge
 
@@ -46,7 +46,7 @@ class CoverageMap:
         u, v = u.ravel(), v.ravel()
         d = frame.depth[v, u].astype(np.float64)
         ok = np.isfinite(d) & (d > 0)
-        pts = backproject(frame, u[ok], v[ok], d[ok])
+        pts = backproject(frame.camera, frame.intrinsics, u[ok], v[ok], d[ok])
         rng = np.linalg.norm(pts - frame.camera.position, axis=1)
         pts = pts[(rng <= self.max_range_m) & (pts[:, 2] < 2.5)]
         ix = np.floor((pts[:, 0] + self.half_size_m) / self.cell_m).astype(np.int64)
