@@ -46,7 +46,7 @@ from mission.schema import Scenario
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
 from sim import BuiltinSimulator, SimConfig
 from tools.foundation import CheckpointError, ProbeError
-from tools.neural.runtime import WeightsError
+from tools.carnet.runtime import WeightsError
 from tools.registry import Registry, RegistryError
 from tools.toolkit import ObjectInfo, ToolConfig, Toolkit, ToolResources
 from tools.types import Detection, Mask, Point3D

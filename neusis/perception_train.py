@@ -28,8 +28,8 @@ from mission import GeneratorRequest, TRAINING_SEEDS, generate_scenario
 from mission.frame import CameraPose, Frame
 from mission.io import atomic_write, atomic_write_text
 from sim import BuiltinSimulator, SimConfig
-from tools.neural.model import CarNet
-from tools.neural.runtime import PROBE_LABELS, WEIGHTS_FORMAT, CarNetRuntime, network_input
+from tools.carnet.model import CarNet
+from tools.carnet.runtime import PROBE_LABELS, WEIGHTS_FORMAT, CarNetRuntime, network_input
 from tools.toolkit import WEIGHTS_DIR
 
 from .perception_eval import flight_poses

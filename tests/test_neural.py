@@ -15,7 +15,7 @@ from mission.frame import CameraPose
 from neusis.perception_train import TrainSettings, train
 from sim import BuiltinSimulator, SimConfig
 from tools import ToolConfig, Toolkit, ToolResources
-from tools.neural import CarNet, WeightsError, load_runtime, network_input
+from tools.carnet import CarNet, WeightsError, load_runtime, network_input
 
 NEURAL = {t: "neural" for t in ("find", "segment", "classify_object_attributes", "classify_object_types")}
 

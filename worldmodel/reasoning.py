@@ -13,7 +13,7 @@ from typing import Literal
 
 import numpy as np
 
-from tools.projection import robust_centre
+from tools.localisation import robust_centre
 from tools.types import Point3D
 
 from .knowledge import WorldKnowledge

@@ -14,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from mission.frame import Frame
 
-from ..neural.runtime import CarNetRuntime, load_runtime
+from ..carnet.runtime import CarNetRuntime, load_runtime
 from ..registry import backend
 from ..toolkit import ToolResources
 from ..types import Detection, Mask, ScoredLabels

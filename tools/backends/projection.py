@@ -6,7 +6,7 @@ import numpy as np
 
 from mission.frame import Frame
 
-from ..projection import project_bbox_center, project_pointcloud
+from ..localisation import project_bbox_center, project_pointcloud
 from ..registry import backend
 from ..types import Detection, Mask, Point3D
 
