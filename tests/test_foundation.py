@@ -59,6 +59,7 @@ def kit(backends: dict[str, str], checkpoint_dir: Path | None, **options: dict) 
 @pytest.mark.parametrize("tool_name, backend_name, subdir", [
     ("find", "owlvit", "owlvit"), ("segment", "sam", "sam"), ("classify_object_attributes", "clip", "clip"),
     ("classify_object_types", "clip", "clip"), ("classify_object_attributes", "openclip", "openclip"),
+    ("classify_object_types", "openclip", "openclip"),
 ])
 def test_no_checkpoint_names_the_option_and_the_expected_folder(tool_name: str, backend_name: str, subdir: str) -> None:
     with pytest.raises(CheckpointError) as err:

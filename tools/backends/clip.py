@@ -8,7 +8,9 @@ crop embeddings (`neusis train clip-probe`), used when the option `probe` names 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -90,66 +92,85 @@ def _probe(value: str | None, checkpoint: Path) -> LinearProbe | None:
     return LinearProbe.load(path if path.is_absolute() else checkpoint / path)
 
 
-def _hf(tool: str, options: ClipOptions | None, resources: ToolResources, default_template: str) -> ClipClassifier:
-    o = options or ClipOptions()
-    path = resolve_checkpoint(f"{tool}/clip", o.checkpoint, resources, "clip", TRANSFORMERS_FILES,
-                              "a transformers CLIP checkpoint such as openai/clip-vit-base-patch32")
-    encoder = shared_encoder(resources, f"hf-clip:{path}", lambda: HFClipEncoder(path, resources.device))
-    return ClipClassifier(encoder, o.template or default_template, o.margin, _probe(o.probe, path))
+@dataclass(frozen=True)
+class ClipLibrary:
+    """One CLIP implementation: its backend name (also the checkpoint sub-folder), files and loader."""
+
+    backend: str
+    title: str
+    files: tuple[tuple[str, ...], ...]
+    example: str
+    load: Callable[[Path, str], ImageTextEncoder]
+
+
+@dataclass(frozen=True)
+class ClipTask:
+    """One classification tool: what it classifies, and its default zero-shot prompt."""
+
+    tool: str
+    what: str
+    template: str
 
 
 OPENCLIP_FILES = (("open_clip_config.json",),
                   ("open_clip_model.safetensors", "open_clip_pytorch_model.safetensors", "open_clip_pytorch_model.bin",
                    "model.safetensors", "pytorch_model.bin"))
 
+TRANSFORMERS_CLIP = ClipLibrary("clip", "transformers", TRANSFORMERS_FILES,
+                                "a transformers CLIP checkpoint such as openai/clip-vit-base-patch32", HFClipEncoder)
+OPEN_CLIP = ClipLibrary("openclip", "open_clip", OPENCLIP_FILES,
+                        "an open_clip hf-hub checkpoint folder such as laion/CLIP-ViT-B-32-laion2B-s34B-b79K",
+                        OpenClipEncoder)
+ATTRIBUTES = ClipTask("classify_object_attributes", "colour", ATTRIBUTE_TEMPLATE)
+TYPES = ClipTask("classify_object_types", "vehicle type", TYPE_TEMPLATE)
 
-def _openclip(tool: str, options: ClipOptions | None, resources: ToolResources, default_template: str) -> ClipClassifier:
+
+def clip_classifier(task: ClipTask, library: ClipLibrary, options: ClipOptions | None,
+                    resources: ToolResources) -> ClipClassifier:
+    """The classifier a CLIP backend runs: the library's encoder of the checkpoint, the task's prompt."""
     o = options or ClipOptions()
-    path = resolve_checkpoint(f"{tool}/openclip", o.checkpoint, resources, "openclip", OPENCLIP_FILES,
-                              "an open_clip hf-hub checkpoint folder such as laion/CLIP-ViT-B-32-laion2B-s34B-b79K")
-    encoder = shared_encoder(resources, f"open-clip:{path}", lambda: OpenClipEncoder(path, resources.device))
-    return ClipClassifier(encoder, o.template or default_template, o.margin, _probe(o.probe, path))
+    path = resolve_checkpoint(f"{task.tool}/{library.backend}", o.checkpoint, resources, library.backend,
+                              library.files, library.example)
+    encoder = shared_encoder(resources, f"{library.backend}:{path}", lambda: library.load(path, resources.device))
+    return ClipClassifier(encoder, o.template or task.template, o.margin, _probe(o.probe, path))
 
 
-@backend("classify_object_attributes", "clip", options=ClipOptions)
-class ClipColour:
-    """CLIP (transformers) colour of the detection's crop: zero-shot prompts or a linear probe."""
+class _ClipBackend:
+    """A CLIP backend: `task` and `library` are set by `_register`."""
+
+    task: ClassVar[ClipTask]
+    library: ClassVar[ClipLibrary]
 
     def __init__(self, options: ClipOptions | None, resources: ToolResources) -> None:
-        self.classify = _hf("classify_object_attributes", options, resources, ATTRIBUTE_TEMPLATE)
+        self.classify = clip_classifier(self.task, self.library, options, resources)
+
+
+class _Colour(_ClipBackend):
+    """The colour tool's call signature."""
+
+    task = ATTRIBUTES
 
     def __call__(self, frame: Frame, detection: Detection, attributes: list[str]) -> ScoredLabels:
         return self.classify(frame, detection, attributes)
 
 
-@backend("classify_object_types", "clip", options=ClipOptions)
-class ClipType:
-    """CLIP (transformers) vehicle type of the detection's crop: zero-shot prompts or a linear probe."""
+class _Type(_ClipBackend):
+    """The type tool's call signature."""
 
-    def __init__(self, options: ClipOptions | None, resources: ToolResources) -> None:
-        self.classify = _hf("classify_object_types", options, resources, TYPE_TEMPLATE)
+    task = TYPES
 
     def __call__(self, frame: Frame, detection: Detection, types: list[str]) -> ScoredLabels:
         return self.classify(frame, detection, types)
 
 
-@backend("classify_object_attributes", "openclip", options=ClipOptions)
-class OpenClipColour:
-    """CLIP (open_clip) colour of the detection's crop: zero-shot prompts or a linear probe."""
-
-    def __init__(self, options: ClipOptions | None, resources: ToolResources) -> None:
-        self.classify = _openclip("classify_object_attributes", options, resources, ATTRIBUTE_TEMPLATE)
-
-    def __call__(self, frame: Frame, detection: Detection, attributes: list[str]) -> ScoredLabels:
-        return self.classify(frame, detection, attributes)
+def _register(name: str, base: type[_ClipBackend], library: ClipLibrary) -> type[_ClipBackend]:
+    """The backend `library.backend` of the base's tool (the tool's call signature comes from `base`)."""
+    doc = f"CLIP ({library.title}) {base.task.what} of the detection's crop: zero-shot prompts or a linear probe."
+    cls = type(name, (base,), {"library": library, "__doc__": doc, "__module__": __name__, "__qualname__": name})
+    return backend(base.task.tool, library.backend, options=ClipOptions)(cls)
 
 
-@backend("classify_object_types", "openclip", options=ClipOptions)
-class OpenClipType:
-    """CLIP (open_clip) vehicle type of the detection's crop: zero-shot prompts or a linear probe."""
-
-    def __init__(self, options: ClipOptions | None, resources: ToolResources) -> None:
-        self.classify = _openclip("classify_object_types", options, resources, TYPE_TEMPLATE)
-
-    def __call__(self, frame: Frame, detection: Detection, types: list[str]) -> ScoredLabels:
-        return self.classify(frame, detection, types)
+ClipColour = _register("ClipColour", _Colour, TRANSFORMERS_CLIP)
+ClipType = _register("ClipType", _Type, TRANSFORMERS_CLIP)
+OpenClipColour = _register("OpenClipColour", _Colour, OPEN_CLIP)
+OpenClipType = _register("OpenClipType", _Type, OPEN_CLIP)
