@@ -45,7 +45,7 @@ from mission.layout import CarSpec
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
 from sim import BuiltinSimulator, GroundTruth, SimConfig
 from tools.foundation import CheckpointError, ProbeError
-from tools.neural.runtime import WeightsError
+from tools.carnet.runtime import WeightsError
 from tools.registry import Registry, RegistryError
 from tools.toolkit import ToolConfig, Toolkit, ToolResources
 from tools.types import Detection, Mask, Point3D
