@@ -137,6 +137,7 @@ class MissionLoop:
         self.settings = settings
         self._should_stop = should_stop
         self._last_beliefs: AOIBeliefs | None = None
+        self._frames = 0
 
     # ----------------------------------------------------------------------------------- helpers
     def _time(self) -> float:
@@ -179,22 +180,43 @@ class MissionLoop:
         return None
 
     # --------------------------------------------------------------------------------------- run
+    def _begin(self, scenario: Scenario) -> tuple[Agent, RunStart]:
+        """Reset the environment, assemble the agent, command the first plan."""
+        m = scenario.mission
+        t0 = time.perf_counter()
+        self.env.reset(scenario)
+        render_s = time.perf_counter() - t0
+        agent = self.assemble(scenario, self.env)
+        t0 = time.perf_counter()
+        plan = self._plan(agent, scenario, (m.start.x, m.start.y), START)
+        seconds = {"render": render_s, "planning": agent.setup_s.get("planning", 0.0) + time.perf_counter() - t0}
+        return agent, RunStart(scenario, agent, self.env.pose(), plan, seconds)
+
+    def _tick(self, agent: Agent, dt: float, limit_s: float) -> Tick:
+        """Advance by one camera period (never past the limit) and run perception and the world model."""
+        t0 = time.perf_counter()
+        step = self.env.step(min(dt, limit_s - self.env.time_s))
+        frame = self.env.frame()
+        self._frames += 1
+        t1 = time.perf_counter()
+        fo = agent.grid.process(frame)
+        t2 = time.perf_counter()
+        wm = agent.world_model
+        reports = wm.update(fo, wm.coverage.cells_seen_in(frame))
+        t3 = time.perf_counter()
+        inner = sum(fo.program_seconds.values())
+        return Tick(step, frame, fo, tuple(reports), wm,
+                    {"render": t1 - t0, "tools": inner, "sandbox": max(t2 - t1 - inner, 0.0), "world_model": t3 - t2},
+                    t2 - t1)
+
     def run(self, scenario: Scenario) -> RunEnd:
         """Fly the mission; every observer's `on_end` runs whatever happened."""
         m = scenario.mission
         agent: Agent | None = None
         status, error, reason = "running", None, None
-        frames, loop_s = 0, 0.0
+        self._frames, loop_s = 0, 0.0
         try:
-            t0 = time.perf_counter()
-            self.env.reset(scenario)
-            render_s = time.perf_counter() - t0
-            agent = self.assemble(scenario, self.env)
-            t0 = time.perf_counter()
-            plan = self._plan(agent, scenario, (m.start.x, m.start.y), START)
-            seconds = {"render": render_s,
-                       "planning": agent.setup_s.get("planning", 0.0) + time.perf_counter() - t0}
-            start = RunStart(scenario, agent, self.env.pose(), plan, seconds)
+            agent, start = self._begin(scenario)
             for o in self.observers:
                 o.on_start(start)
             dt = 1.0 / self.settings.camera_hz
@@ -204,29 +226,16 @@ class MissionLoop:
                 reason = self._stop_reason()
                 if reason is not None:
                     break
-                t0 = time.perf_counter()
-                step = self.env.step(min(dt, m.time_limit_s - self.env.time_s))
-                frame = self.env.frame()
-                t1 = time.perf_counter()
-                frames += 1
-                fo = agent.grid.process(frame)
-                t2 = time.perf_counter()
-                wm = agent.world_model
-                reports = wm.update(fo, wm.coverage.cells_seen_in(frame))
-                t3 = time.perf_counter()
-                inner = sum(fo.program_seconds.values())
-                tick = Tick(step, frame, fo, tuple(reports), wm,
-                            {"render": t1 - t0, "tools": inner, "sandbox": max(t2 - t1 - inner, 0.0),
-                             "world_model": t3 - t2}, t2 - t1)
+                tick = self._tick(agent, dt, m.time_limit_s)
                 for o in self.observers:
                     o.on_tick(tick)
-                if self.settings.stop_when_all_reported and {r.eoi_id for r in wm.online} >= every:
+                if self.settings.stop_when_all_reported and {r.eoi_id for r in agent.world_model.online} >= every:
                     status = "all_reported"
                     break
-                trigger = self._trigger(agent, step, reports)
+                trigger = self._trigger(agent, tick.step, tick.reports)
                 if trigger is not None:
                     t0 = time.perf_counter()
-                    plan = self._plan(agent, scenario, (step.pose.x, step.pose.y), trigger)
+                    plan = self._plan(agent, scenario, (tick.step.pose.x, tick.step.pose.y), trigger)
                     planned = Planned(self.env.time_s, plan, trigger, time.perf_counter() - t0)
                     for o in self.observers:
                         o.on_plan(planned)
@@ -239,7 +248,7 @@ class MissionLoop:
             status = "interrupted"
             reason = reason or self._stop_reason() or "SIGINT"
         wm = agent.world_model if agent is not None else None
-        end = RunEnd(scenario, status, reason, error, self._time(), frames,
+        end = RunEnd(scenario, status, reason, error, self._time(), self._frames,
                      tuple(wm.online) if wm is not None else (), self._offline(wm), loop_s, agent)
         try:
             notify_end(self.observers, end)

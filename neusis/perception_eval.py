@@ -40,7 +40,9 @@ import cv2
 import numpy as np
 
 from mission import EVALUATION_SEEDS, GeneratorRequest, atomic_write_text, generate_scenario
-from mission.frame import Frame
+from mission.camera import project
+from mission.frame import CameraPose, Frame
+from mission.schema import Scenario
 from mission.layout import CarSpec
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
 from sim import BuiltinSimulator, GroundTruth, SimConfig
@@ -121,12 +123,10 @@ class VisibleCar:
 
 def hull_area_px(frame: Frame, corners: np.ndarray) -> float:
     """Area (px^2) of the convex hull of the 3D points projected into the image (points behind dropped)."""
-    cam = frame.camera.world_to_camera(corners)
-    cam = cam[cam[:, 2] > 0.05]
-    if len(cam) < 3:
+    uv, in_front = project(frame.camera, frame.intrinsics, corners, min_depth=0.05)
+    uv = uv[in_front]
+    if len(uv) < 3:
         return 0.0
-    k = frame.intrinsics
-    uv = np.column_stack([k.fx * cam[:, 0] / cam[:, 2] + k.cx, k.fy * cam[:, 1] / cam[:, 2] + k.cy])
     return float(cv2.contourArea(cv2.convexHull(uv.astype(np.float32))))
 
 
@@ -406,34 +406,14 @@ def evaluate(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], frames
             scenario = generate_scenario(GeneratorRequest(seed=seed, weather=weather, time_of_day=tod))  # type: ignore[arg-type]
             poses = flight_poses(scenario, step_m, pitch)
             windows = select_frames(len(poses), frames, window)
-            sim = BuiltinSimulator(sim_config)
-            try:
-                sim.reset(scenario)
-                resources = dataclasses.replace(truth_resources(sim), checkpoint_dir=checkpoint_dir)
-                truths = car_truths(sim)
-                kits = {}
-                for n, cfg in chosen.items():
-                    reg = Registry.discover(extra=cfg.modules) if cfg.modules else registry
-                    # each configuration gets its own shared store: no network output reused across them
-                    kits[n] = Toolkit(cfg, dataclasses.replace(resources, shared={}), reg)
-                    choice.setdefault(n, dict(sorted(kits[n].choice.items())))
-                local = {n: _Stats() for n in kits}
-                for win in windows:
-                    last_track: dict[str, dict[int, int]] = {n: {} for n in kits}
-                    for kit in kits.values():
-                        kit.reset()
-                    for pi in win:
-                        frame = sim.render(poses[pi])
-                        cars = visible_cars(frame, truths)
-                        n_frames += 1
-                        for n, kit in kits.items():
-                            _score_frame(kit, frame, cars, local[n], last_track[n])
-                for n, s in local.items():
-                    stats.setdefault((n, cond), _Stats()).merge(s)
-            finally:
-                sim.close()
+            local, kits_choice, n_cars = _evaluate_flight(scenario, poses, windows, chosen, registry, sim_config,
+                                                          checkpoint_dir)
+            for n, s in local.items():
+                stats.setdefault((n, cond), _Stats()).merge(s)
+                choice.setdefault(n, kits_choice[n])
+            n_frames += sum(map(len, windows))
             _log(progress, f"perception eval: seed {seed} {cond}: {sum(map(len, windows))} of {len(poses)} "
-                           f"flight frames, {len(truths)} cars [{time.perf_counter() - t0:.1f} s]")
+                           f"flight frames, {n_cars} cars [{time.perf_counter() - t0:.1f} s]")
     cond_names = [f"{w}/{t}" for w, t in conditions]
     results: dict[str, dict[str, Any]] = {}
     targets: dict[str, Any] = {}
@@ -467,6 +447,36 @@ def evaluate(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], frames
                     "max_range_m": TARGET_MAX_RANGE_M, "goals": dict(TARGETS), "by_config": targets},
         "runtime_s": round(time.perf_counter() - t_start, 2),
     }
+
+
+def _evaluate_flight(scenario: Scenario, poses: Sequence[CameraPose], windows: Sequence[Sequence[int]],
+                     chosen: dict[str, ToolConfig], registry: Registry, sim_config: SimConfig,
+                     checkpoint_dir: Path | None) -> tuple[dict[str, _Stats], dict[str, dict[str, str]], int]:
+    """Every configuration on the same frames of one scenario's flight: their statistics, the backends each
+    picked, and the number of cars in the world."""
+    sim = BuiltinSimulator(sim_config)
+    try:
+        sim.reset(scenario)
+        resources = dataclasses.replace(truth_resources(sim), checkpoint_dir=checkpoint_dir)
+        truths = car_truths(sim)
+        kits = {}
+        for n, cfg in chosen.items():
+            reg = Registry.discover(extra=cfg.modules) if cfg.modules else registry
+            # each configuration gets its own shared store: no network output reused across them
+            kits[n] = Toolkit(cfg, dataclasses.replace(resources, shared={}), reg)
+        local = {n: _Stats() for n in kits}
+        for win in windows:
+            last_track: dict[str, dict[int, int]] = {n: {} for n in kits}
+            for kit in kits.values():
+                kit.reset()
+            for pi in win:
+                frame = sim.render(poses[pi])
+                cars = visible_cars(frame, truths)
+                for n, kit in kits.items():
+                    _score_frame(kit, frame, cars, local[n], last_track[n])
+    finally:
+        sim.close()
+    return local, {n: dict(sorted(k.choice.items())) for n, k in kits.items()}, len(truths)
 
 
 def _score_frame(kit: Toolkit, frame: Frame, cars: list[VisibleCar], s: _Stats,

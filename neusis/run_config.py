@@ -22,6 +22,7 @@ else:  # Python 3.10
 from mission.plugins import PluginError
 from reasoner.clients import LLMSettings
 from reasoner.sandbox import SandboxConfig
+from tools.backends.oracle import OracleOptions
 from tools.toolkit import ToolConfig
 from worldmodel import WorldModelConfig
 
@@ -65,7 +66,8 @@ class RunConfig(BaseModel):
     speed_mps: float = Field(10.0, gt=0, le=30)
     koz_margin_m: float = Field(5.0, ge=2.0, description="KOZ inflation for planning (above the UAV's 1.5 m error)")
     swath_overlap: float = Field(0.1, ge=0, lt=1)
-    oracle_radius_m: float = Field(25.0, gt=0, description="oracle perception reports cars within this range")
+    oracle_radius_m: float = Field(OracleOptions.model_fields["report_radius_m"].default, gt=0,
+                                   description="oracle perception reports cars within this range (m)")
     checkpoint_dir: str | None = Field(None, description="foundation perception: folder with owlvit/, sam/, clip/")
     seed: int = Field(0, ge=0, description="planner randomness (the baseline's AOI order)")
     stop_when_all_reported: bool = Field(True, description="end the mission once every EOI has a report")

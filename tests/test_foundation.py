@@ -3,6 +3,8 @@ exercised on tiny random-init checkpoints built from configs: loading, inference
 
 from __future__ import annotations
 
+import dataclasses
+
 import importlib.util
 import math
 from pathlib import Path
@@ -145,7 +147,7 @@ def test_sam_encodes_each_frame_once(checkpoints: Path, frame, monkeypatch: pyte
     first = k.segment(frame, det)
     second = k.segment(frame, Detection(det.box, 0.5, "car"))
     assert len(calls) == 1 and np.array_equal(first.pixels, second.pixels)
-    other = mission.Frame(**{**frame.__dict__, "index": frame.index + 1})
+    other = dataclasses.replace(frame, index=frame.index + 1)
     k.segment(other, det)
     assert len(calls) == 2
 
