@@ -13,9 +13,10 @@ from mission.frame import CameraPose
 from sim import BuiltinSimulator, SimConfig
 from tools.backends.projection import project_bbox_center_backend, project_pointcloud_backend
 from tools.registry import Registry, RegistryError, backend, tool
-from tools.toolkit import ObjectInfo, ToolConfig, Toolkit, ToolResources
+from tools.toolkit import ToolConfig, Toolkit, ToolResources
 from tools.types import Detection, Mask, Point3D, ScoredLabels
 
+from neusis.agent import truth_resources
 from tests.scenes import bare_scenario
 
 UNTRAINED = ToolConfig(backends={"find": "classical", "segment": "classical", "classify_object_attributes": "zeroshot",
@@ -26,10 +27,7 @@ API = ["classify_object_attributes", "classify_object_types", "crop", "find", "p
 def simulator_for(scenario: mission.Scenario, **cfg) -> tuple[BuiltinSimulator, ToolResources]:
     sim = BuiltinSimulator(SimConfig(segmentation=True, **cfg))
     sim.reset(scenario)
-    cars = {c.id: c for c in sim.world.cars}
-    objects = {o.id: ObjectInfo(o.name, o.kind, cars[o.name].type if o.kind == "car" else None,
-                                cars[o.name].color if o.kind == "car" else None) for o in sim.mesh.objects}
-    return sim, ToolResources(objects=objects)
+    return sim, truth_resources(sim)
 
 
 @pytest.fixture(scope="module")
