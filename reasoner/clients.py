@@ -2,24 +2,19 @@
 
 from __future__ import annotations
 
-import re
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from mission.descriptions import parse_description
-
-from .llm import Completion, LLMClient, LLMError, Message
-from .synthesizer import synthesize
+from .llm import LLMClient, LLMError
 
 LLMKind = Literal["offline", "mock", "openai", "local", "replay"]
-_ASKED = re.compile(r'Write the program for this description: "(.*)"')
 
 
 class LLMSettings(BaseModel):
-    """Which LLM writes programs. `offline`: none, the synthesizer does; `mock`: a scripted stand-in that
+    """Which LLM writes programs. `offline`: none, the synthesizer does; `mock`: an offline stand-in that
     answers like a competent LLM (with the synthesizer's program), for offline runs of the LLM path."""
 
     model_config = ConfigDict(extra="forbid")
@@ -34,41 +29,15 @@ class LLMSettings(BaseModel):
     record: str | None = Field(None, description="append every response to this JSON Lines file")
 
 
-def mock_reply(tools: Sequence[str]) -> Callable[[Sequence[Message]], str]:
-    """A scripted-LLM callable that answers a program request with the synthesizer's program in a code block."""
-
-    def answer(messages: Sequence[Message]) -> str:
-        m = _ASKED.search(messages[-1].content) or next(
-            (x for x in (_ASKED.search(msg.content) for msg in reversed(messages)) if x), None)
-        if m is None:
-            raise LLMError("bad_response", "mock LLM: the prompt asks for no description")
-        program = synthesize(parse_description(m.group(1)), tools)
-        return f"Here is the program.\n\n```python\n{program.code}```\n"
-
-    return answer
-
-
-class _MockLLM:
-    """The `mock` client: every request answered by `mock_reply`."""
-
-    def __init__(self, tools: Sequence[str]) -> None:
-        self._answer = mock_reply(tools)
-
-    @property
-    def model_id(self) -> str:
-        return "mock"
-
-    def complete(self, messages: Sequence[Message]) -> Completion:
-        return Completion(self._answer(messages), "mock")
-
-
 def make_client(settings: LLMSettings, tools: Sequence[str]) -> LLMClient | None:
     """The client the settings describe (None for offline), wrapped in a recorder when `record` is set."""
     client: LLMClient | None
     if settings.kind == "offline":
         client = None
     elif settings.kind == "mock":
-        client = _MockLLM(tools)
+        from .mock_client import MockLLM
+
+        client = MockLLM(tools)
     elif settings.kind == "openai":
         from .openai_client import OpenAIClient, OpenAIConfig
 
@@ -83,13 +52,13 @@ def make_client(settings: LLMSettings, tools: Sequence[str]) -> LLMClient | None
             raise LLMError("config", "the local client needs a checkpoint directory (--model-path)")
         client = LocalLM(LocalLMConfig(path=settings.path))
     else:
-        from .mock_client import ReplayLLM
+        from .replay_client import ReplayLLM
 
         if not settings.replay:
             raise LLMError("config", "the replay client needs a recording (--replay FILE)")
         client = ReplayLLM(Path(settings.replay))
     if settings.record and client is not None:
-        from .mock_client import RecordingLLM
+        from .replay_client import RecordingLLM
 
         client = RecordingLLM(client, Path(settings.record))
     return client

@@ -1,18 +1,23 @@
 """Contract doubles of the perception tools, for trial runs of a new program before a mission.
 
-They return well-typed, plausible values (two detections, box masks, uniform labels, one track per
-detection, points on the ground), so that every branch of a typical program body runs and name,
-type and return-value mistakes surface before the program ever sees a real frame.
+Each double binds and type-checks its arguments against the tool's signature in the tool API (the
+contract's registry), then returns a well-typed, plausible value (two detections, box masks, uniform
+labels, one track per detection, points on the ground), so that every branch of a typical program body
+runs and name, type and return-value mistakes surface before the program ever sees a real frame.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
+import inspect
+import types
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
 
 import numpy as np
 
 from mission.frame import CameraIntrinsics, CameraPose, Frame, Pose
+from tools.backends.projection import METHODS
+from tools.registry import ToolSpec
 from tools.types import Detection, Mask, Point3D, ScoredLabels, Track
 
 
@@ -24,64 +29,109 @@ def trial_frame(width: int = 64, height: int = 48) -> Frame:
                  intrinsics=CameraIntrinsics.from_fov(width, height), seg=None)
 
 
-def _labels(labels: Any, what: str) -> ScoredLabels:
-    if not isinstance(labels, (list, tuple)) or not labels or not all(isinstance(v, str) for v in labels):
-        raise ValueError(f"{what} needs a non-empty list of label strings, got {labels!r}")
+# ------------------------------------------------------------------------- plausible return values
+
+def _uniform(labels: Sequence[str]) -> ScoredLabels:
+    if not labels:
+        raise ValueError("needs a non-empty list of labels")
     return ScoredLabels({v: 1.0 / len(labels) for v in labels})
 
 
-def _check_frame(frame: Any, tool: str) -> None:
-    if not isinstance(frame, Frame):
-        raise TypeError(f"{tool}: the first argument must be the frame, got {type(frame).__name__}")
+def _find(frame: Frame, object_name: str) -> list[Detection]:
+    return [Detection((8.0, 10.0, 24.0, 20.0), 0.9, object_name), Detection((36.0, 24.0, 52.0, 34.0), 0.6, object_name)]
 
 
-def _check_detection(d: Any, tool: str) -> None:
-    if not isinstance(d, Detection):
-        raise TypeError(f"{tool}: expected a Detection, got {type(d).__name__}")
+def _segment(frame: Frame, detection: Detection) -> Mask:
+    m = np.zeros(frame.depth.shape, dtype=bool)
+    x0, y0, x1, y1 = (int(v) for v in detection.box)
+    m[y0:y1, x0:x1] = True
+    return Mask(m)
 
 
-def contract_doubles() -> dict[str, Callable[..., Any]]:
-    """Stand-ins for find, segment, classify_object_attributes, classify_object_types, track, project_to_3d."""
+def _classify(frame: Frame, detection: Detection, labels: Sequence[str]) -> ScoredLabels:
+    return _uniform(labels)
 
-    def find(frame: Frame, object_name: str) -> list[Detection]:
-        _check_frame(frame, "find")
-        if not isinstance(object_name, str):
-            raise TypeError(f"find: object_name must be a string, got {type(object_name).__name__}")
-        return [Detection((8.0, 10.0, 24.0, 20.0), 0.9, object_name), Detection((36.0, 24.0, 52.0, 34.0), 0.6, object_name)]
 
-    def segment(frame: Frame, detection: Detection) -> Mask:
-        _check_frame(frame, "segment")
-        _check_detection(detection, "segment")
-        m = np.zeros(frame.depth.shape, dtype=bool)
-        x0, y0, x1, y1 = (int(v) for v in detection.box)
-        m[y0:y1, x0:x1] = True
-        return Mask(m)
+def _track(frame: Frame, detections: Sequence[Detection]) -> list[Track]:
+    return [Track(i + 1, d.box, 3, 3, 0, d) for i, d in enumerate(detections)]
 
-    def classify_object_attributes(frame: Frame, detection: Detection, attributes: list[str]) -> ScoredLabels:
-        _check_frame(frame, "classify_object_attributes")
-        _check_detection(detection, "classify_object_attributes")
-        return _labels(attributes, "classify_object_attributes")
 
-    def classify_object_types(frame: Frame, detection: Detection, types: list[str]) -> ScoredLabels:
-        _check_frame(frame, "classify_object_types")
-        _check_detection(detection, "classify_object_types")
-        return _labels(types, "classify_object_types")
+def _project_to_3d(frame: Frame, target: Mask | Detection, method: str | None) -> Point3D:
+    if method is not None and method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    return Point3D(np.zeros(3), np.eye(3), 10, method or METHODS[0])
 
-    def track(frame: Frame, detections: list[Detection]) -> list[Track]:
-        _check_frame(frame, "track")
-        if not isinstance(detections, (list, tuple)):
-            raise TypeError(f"track: detections must be a list, got {type(detections).__name__}")
-        for d in detections:
-            _check_detection(d, "track")
-        return [Track(i + 1, d.box, 3, 3, 0, d) for i, d in enumerate(detections)]
 
-    def project_to_3d(frame: Frame, target: Mask | Detection, method: str | None = None) -> Point3D:
-        _check_frame(frame, "project_to_3d")
-        if not isinstance(target, (Mask, Detection)):
-            raise TypeError(f"project_to_3d: target must be a Mask or Detection, got {type(target).__name__}")
-        if method not in (None, "pointcloud", "bbox_center"):
-            raise ValueError(f"project_to_3d: unknown method {method!r}")
-        return Point3D(np.zeros(3), np.eye(3), 10, method or "pointcloud")
+#: The value each double returns once its arguments passed the tool's signature, by tool name.
+PLAUSIBLE: Mapping[str, Callable[..., Any]] = types.MappingProxyType({
+    "find": _find, "segment": _segment, "classify_object_attributes": _classify, "classify_object_types": _classify,
+    "track": _track, "project_to_3d": _project_to_3d,
+})
 
-    return {f.__name__: f for f in (find, segment, classify_object_attributes, classify_object_types, track,
-                                   project_to_3d)}
+
+# ------------------------------------------------------------------------ checks from the signature
+
+def _type_text(hint: Any) -> str:
+    if hint is type(None):
+        return "None"
+    if isinstance(hint, type):
+        return hint.__name__
+    args = get_args(hint)
+    if get_origin(hint) in (Union, types.UnionType):
+        return " | ".join(_type_text(a) for a in args)
+    origin = get_origin(hint)
+    if origin is not None:
+        return f"{getattr(origin, '__name__', origin)}[{', '.join(_type_text(a) for a in args)}]"
+    return str(hint)
+
+
+def conforms(value: Any, hint: Any) -> bool:
+    """Whether `value` fits a tool parameter's type hint (a list parameter also takes a tuple; unknown hints pass)."""
+    if hint is Any:
+        return True
+    if hint is None or hint is type(None):
+        return value is None
+    origin, args = get_origin(hint), get_args(hint)
+    if origin in (Union, types.UnionType):
+        return any(conforms(value, a) for a in args)
+    if origin is Literal:
+        return value in args
+    if origin in (list, tuple, Sequence):
+        if not isinstance(value, (list, tuple)):
+            return False
+        element = args[0] if len(args) == 1 or (len(args) == 2 and args[1] is Ellipsis) else Any
+        return all(conforms(v, element) for v in value)
+    if isinstance(hint, type):
+        return isinstance(value, hint)
+    return True
+
+
+def _checked(spec: ToolSpec, plausible: Callable[..., Any]) -> Callable[..., Any]:
+    """A double of `spec`: arguments bound to the tool's signature and checked against its hints, then `plausible`."""
+    signature = spec.signature
+    hints = get_type_hints(spec.func)
+
+    def double(*args: Any, **kwargs: Any) -> Any:
+        try:
+            bound = signature.bind(*args, **kwargs)
+        except TypeError as exc:
+            raise TypeError(f"{spec.name}{_signature_text(signature)}: {exc}") from None
+        bound.apply_defaults()
+        for name, value in bound.arguments.items():
+            hint = hints.get(name, Any)
+            if not conforms(value, hint):
+                raise TypeError(f"{spec.name}: '{name}' must be {_type_text(hint)}, got {type(value).__name__}")
+        return plausible(*bound.args, **bound.kwargs)
+
+    double.__name__ = double.__qualname__ = spec.name
+    double.__doc__ = spec.func.__doc__
+    return double
+
+
+def _signature_text(signature: inspect.Signature) -> str:
+    return "(" + ", ".join(signature.parameters) + ")"
+
+
+def contract_doubles(tools: Mapping[str, ToolSpec]) -> dict[str, Callable[..., Any]]:
+    """A checked double for each tool that has a plausible value (`PLAUSIBLE`); other tools run for real in trials."""
+    return {name: _checked(spec, PLAUSIBLE[name]) for name, spec in tools.items() if name in PLAUSIBLE}

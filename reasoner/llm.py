@@ -1,10 +1,11 @@
-"""The one small interface every LLM client implements: chat messages in, text out (with usage and timing)."""
+"""The one small interface every LLM client implements: a request (chat messages) in, text out (with usage and timing)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Protocol, runtime_checkable
+
+from mission.descriptions import Description
 
 Role = Literal["system", "user", "assistant"]
 ErrorKind = Literal["timeout", "connection", "rate_limit", "http", "bad_response", "config"]
@@ -22,6 +23,21 @@ class Message:
             raise ValueError(f"message role must be system, user or assistant, got {self.role!r}")
         if not isinstance(self.content, str):
             raise ValueError(f"message content must be text, got {type(self.content).__name__}")
+
+
+@dataclass(frozen=True)
+class LLMRequest:
+    """What a client is asked: the chat messages, and the parsed EOI description they ask a program for.
+    `description` is the request's structured side: real clients send only the messages, offline stand-ins
+    (the `mock` client) read it instead of parsing the prompt."""
+
+    messages: tuple[Message, ...]
+    description: Description | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "messages", tuple(self.messages))
+        if not all(isinstance(m, Message) for m in self.messages):
+            raise ValueError("a request's messages must be Message objects")
 
 
 @dataclass(frozen=True)
@@ -60,12 +76,12 @@ class LLMError(RuntimeError):
 
 @runtime_checkable
 class LLMClient(Protocol):
-    """Anything that turns chat messages into a completion. `model_id` is part of the program-cache key."""
+    """Anything that turns a request into a completion. `model_id` is part of the program-cache key."""
 
     @property
     def model_id(self) -> str:
         ...
 
-    def complete(self, messages: Sequence[Message]) -> Completion:
-        """Return the model's reply to `messages`, or raise LLMError."""
+    def complete(self, request: LLMRequest) -> Completion:
+        """Return the model's reply to `request.messages`, or raise LLMError."""
         ...

@@ -9,7 +9,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from reasoner.llm import Completion, LLMError, Message, Usage
+from .llm import Completion, LLMError, LLMRequest, Message, Usage
 
 
 class LocalLMConfig(BaseModel):
@@ -69,10 +69,11 @@ class LocalLM:
             return tok(prompt, return_tensors="pt", add_special_tokens=False)
         return tok(plain_prompt(messages), return_tensors="pt")
 
-    def complete(self, messages: Sequence[Message]) -> Completion:
-        """Generate a reply to `messages`; returns only the newly generated text."""
+    def complete(self, request: LLMRequest) -> Completion:
+        """Generate a reply to the request's messages; returns only the newly generated text."""
         import torch
 
+        messages = request.messages
         if not messages:
             raise LLMError("config", f"no messages to send to {self.model_id}")
         start = time.perf_counter()

@@ -12,7 +12,7 @@ from typing import Any
 import openai
 from pydantic import BaseModel, ConfigDict, Field
 
-from reasoner.llm import Completion, LLMError, Message, Usage
+from .llm import Completion, LLMError, LLMRequest, Message, Usage
 
 BASE_URL_ENV = "NEUSIS_LLM_BASE_URL"
 API_KEY_ENVS = ("NEUSIS_LLM_API_KEY", "OPENAI_API_KEY")
@@ -89,8 +89,9 @@ class OpenAIClient:
             kwargs["seed"] = self.config.seed
         return self._client.chat.completions.create(**kwargs)
 
-    def complete(self, messages: Sequence[Message]) -> Completion:
-        """Send `messages`; retry transient failures up to max_retries times, then raise LLMError."""
+    def complete(self, request: LLMRequest) -> Completion:
+        """Send the request's messages; retry transient failures up to max_retries times, then raise LLMError."""
+        messages = request.messages
         if not messages:
             raise LLMError("config", f"no messages to send to {self._where()}")
         start = time.perf_counter()

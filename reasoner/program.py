@@ -16,6 +16,8 @@ from mission.vocabulary import CAR_COLORS, CAR_TYPES
 from tools.types import Detection, Point3D, ScoredLabels
 
 ENTRY = "find_eoi"
+#: The entry function's arguments: the frame and the `EOIQuery`.
+ENTRY_ARGS = ("frame", "query")
 
 ErrorKind = Literal["syntax", "validation", "runtime", "tool", "timeout", "memory", "return_type", "crash"]
 

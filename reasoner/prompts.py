@@ -1,4 +1,8 @@
-"""Prompt assembly from the template files in `prompts/`: strict placeholders, a content-hash version."""
+"""Prompt assembly from the template files in `prompts/`: strict placeholders, a content-hash version.
+
+The system template's placeholders are the program contract's prompt fields (`ProgramContract.prompt_fields`):
+the tool API, the entry function, the result type and every name a program may use.
+"""
 
 from __future__ import annotations
 
@@ -9,12 +13,13 @@ from pathlib import Path
 
 from mission.descriptions import Description
 
+from .contract import PROGRAM_CONTRACT, ProgramContract
 from .llm import Message
 
 #: The folder of the shipped templates and few-shot examples.
 PROMPTS_DIR = Path(__file__).resolve().parent.parent / "prompts"
 SYSTEM, USER, EXAMPLES = "program_system.txt", "program_user.txt", "examples"
-_PLACEHOLDERS = {SYSTEM: {"api"}, USER: {"examples", "description", "formula", "template"}}
+_PLACEHOLDERS = {SYSTEM: set(PROGRAM_CONTRACT.prompt_fields()), USER: {"examples", "description", "formula", "template"}}
 
 
 def _placeholders(text: str) -> tuple[set[str], bool]:
@@ -86,11 +91,18 @@ class PromptSet:
             h.update(b"\0\0")
         return h.hexdigest()[:16]
 
-    def messages(self, description: Description, api: str) -> list[Message]:
-        """The chat messages asking for a program for `description`, with the given API section."""
-        shots = "\n\n".join(f'Description: "{e.description}"\n```python\n{e.code.strip()}\n```' for e in self.examples)
+    def system_prompt(self, contract: ProgramContract) -> str:
+        """The system message: the template filled with the contract."""
         try:
-            system = string.Template(self.system).substitute(api=api)
+            return string.Template(self.system).substitute(contract.prompt_fields())
+        except (KeyError, ValueError) as exc:
+            raise PromptError(f"cannot fill the prompt templates in {self.directory}: {exc}") from exc
+
+    def messages(self, description: Description, contract: ProgramContract) -> list[Message]:
+        """The chat messages asking for a program for `description` under `contract` (its tools included)."""
+        shots = "\n\n".join(f'Description: "{e.description}"\n```python\n{e.code.strip()}\n```' for e in self.examples)
+        system = self.system_prompt(contract)
+        try:
             user = string.Template(self.user).substitute(examples=shots, description=description.text,
                                                          formula=description.formula_text, template=description.template)
         except (KeyError, ValueError) as exc:

@@ -1,6 +1,7 @@
 """The reasoner: a program per EOI description, from the cache, an LLM (with execution feedback) or the synthesizer.
 
-Order: parse the description; look the program up by (shape, prompt version, API hash, model);
+Order: parse the description (once: a parsed one is used as it is); look the program up by (shape,
+prompt version, contract hash, model);
 on a miss ask the LLM, validate the reply and try it against the contract doubles, feeding any
 error back up to `max_attempts` times; when the LLM fails or is absent, the offline synthesizer
 writes it. Every attempt is logged and returned with the program.
@@ -17,7 +18,8 @@ from mission.descriptions import Description, parse_description
 from tools.registry import Registry
 
 from .cache import CacheEntry, ProgramCache, cache_key, now_iso
-from .llm import LLMClient, LLMError, Message
+from .contract import PROGRAM_CONTRACT
+from .llm import LLMClient, LLMError, LLMRequest, Message
 from .program import EOIQuery, Program, ProgramError
 from .prompts import PromptSet, extract_code
 from .synthesizer import MODEL_ID as SYNTHESIZER_ID
@@ -67,23 +69,25 @@ class Reasoner:
         if max_attempts < 1:
             raise ValueError(f"max_attempts must be at least 1, got {max_attempts}")
         self.registry = registry
+        self.contract = PROGRAM_CONTRACT.for_registry(registry)
         self.llm = llm
         self.cache = cache
         self.prompts = prompts or PromptSet.load()
         self.checker = checker
         self.max_attempts = max_attempts
-        self.tools = tuple(sorted(registry.tools))
+        self.tools = self.contract.tool_names
+        self._api_hash = self.contract.api_hash()
 
     @property
     def model_id(self) -> str:
         return self.llm.model_id if self.llm is not None else SYNTHESIZER_ID
 
     def key_for(self, description: Description, model_id: str | None = None) -> str:
-        return cache_key(description.template, self.prompts.version, self.registry.api_hash(), model_id or self.model_id)
+        return cache_key(description.template, self.prompts.version, self._api_hash, model_id or self.model_id)
 
     def check(self, program: Program, query: EOIQuery) -> ProgramError | None:
         """Static validation, then the trial run (when a checker is configured)."""
-        checked = validate_program(program.code, self.tools, program.entry)
+        checked = validate_program(program.code, self.tools, program.entry, self.contract)
         if isinstance(checked, ProgramError):
             return checked
         return self.checker(program, query) if self.checker is not None else None
@@ -126,16 +130,16 @@ class Reasoner:
             return
         self.cache.put(CacheEntry(key=key, template=d.template, description=d.text, code=program.code,
                                   entry=program.entry, model=model, prompt_version=self.prompts.version,
-                                  api_hash=self.registry.api_hash(), source=source, attempts=attempts,
+                                  api_hash=self._api_hash, source=source, attempts=attempts,
                                   created=now_iso()))
 
     def _ask_llm(self, d: Description, query: EOIQuery, key: str, attempts: list[Attempt]) -> ProgramRecord | None:
         assert self.llm is not None
-        messages: list[Message] = self.prompts.messages(d, self.registry.api_description())
+        messages: tuple[Message, ...] = tuple(self.prompts.messages(d, self.contract))
         for n in range(1, self.max_attempts + 1):
             t0 = time.perf_counter()
             try:
-                reply = self.llm.complete(messages)
+                reply = self.llm.complete(LLMRequest(messages, d))
             except LLMError as exc:
                 attempts.append(Attempt(n, "llm", self.model_id, time.perf_counter() - t0, f"llm {exc.kind}: {exc}"))
                 log.warning("LLM %s failed for %r: %s; falling back to the synthesizer", self.model_id, d.text, exc)
@@ -151,7 +155,7 @@ class Reasoner:
                 return ProgramRecord(d, replace(program, provenance={"model": reply.model, "attempts": n}), key,
                                      "llm", self.model_id, tuple(attempts))
             log.info("attempt %d for %r rejected: %s", n, d.text, error)
-            messages = [*messages, Message("assistant", reply.text), Message("user", error.feedback())]
+            messages = (*messages, Message("assistant", reply.text), Message("user", error.feedback()))
         log.warning("LLM %s gave no valid program for %r in %d attempts; falling back to the synthesizer",
                     self.model_id, d.text, self.max_attempts)
         return None

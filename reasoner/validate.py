@@ -2,43 +2,20 @@
 
 Rules: only the node types below; no imports, classes, `global`, `with`, `finally`, `yield`,
 `async`; no name or attribute that starts with an underscore, nor the introspection attributes
-below (frames, code, globals); only the program's own names, the tools, the types programs need
-and safe builtins; `except` clauses name allowed exception types (never bare, never
-BaseException); the module's top level holds only functions, constant assignments and a docstring.
+of the contract (frames, code, globals); only the program's own names, the tools, and the types,
+exceptions and builtins of the contract (`reasoner.contract`); `except` clauses name the contract's
+exception types (never bare, never BaseException); the module's top level holds only functions,
+constant assignments and a docstring.
 """
 
 from __future__ import annotations
 
 import ast
-import builtins
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-from .program import ENTRY, ProgramError
-
-#: Builtins a program may use (all pure; `print` is captured by the sandbox).
-SAFE_BUILTINS: tuple[str, ...] = (
-    "abs", "all", "any", "bool", "dict", "divmod", "enumerate", "filter", "float", "frozenset", "int", "isinstance",
-    "len", "list", "map", "max", "min", "pow", "print", "range", "reversed", "round", "set", "sorted", "str", "sum",
-    "tuple", "zip", "True", "False", "None",
-)
-#: Exception types a program may catch or raise.
-SAFE_EXCEPTIONS: tuple[str, ...] = (
-    "Exception", "ValueError", "KeyError", "IndexError", "TypeError", "ZeroDivisionError", "ArithmeticError",
-    "LookupError", "RuntimeError", "ToolError",
-)
-#: Types a program may name (constructors and isinstance checks).
-PROGRAM_TYPES: tuple[str, ...] = ("Candidate", "Detection", "Mask", "Point3D", "ScoredLabels", "Track")
-
-#: Attributes that reach interpreter internals or the file system even without underscores.
-FORBIDDEN_ATTRIBUTES = frozenset({
-    "gi_frame", "gi_code", "gi_yieldfrom", "cr_frame", "cr_code", "cr_await", "ag_frame", "ag_code", "f_globals",
-    "f_locals", "f_builtins", "f_back", "f_code", "f_trace", "tb_frame", "tb_next", "co_code", "co_consts",
-    "func_globals", "func_code", "mro", "format", "format_map", "tofile", "dump", "dumps", "ctypes", "load",
-    "save", "fromfile", "memmap", "setflags", "flags", "base", "data", "put", "itemset", "resize", "with_traceback", "register", "system", "popen",
-    "modules", "builtins", "globals", "locals", "vars", "getattr", "setattr", "delattr", "exec", "eval",
-    "compile", "open", "read", "write", "__import__",
-})
+from .contract import PROGRAM_CONTRACT, ProgramContract
+from .program import ProgramError
 
 _ALLOWED_NODES: tuple[type[ast.AST], ...] = (
     ast.Module, ast.FunctionDef, ast.arguments, ast.arg, ast.Return, ast.Assign, ast.AugAssign, ast.AnnAssign,
@@ -88,7 +65,7 @@ def _assigned_names(tree: ast.AST) -> set[str]:
     return names
 
 
-def _check_top_level(tree: ast.Module, entry: str) -> ProgramError | None:
+def _check_top_level(tree: ast.Module, entry: str, args: tuple[str, ...]) -> ProgramError | None:
     for i, stmt in enumerate(tree.body):
         if isinstance(stmt, ast.FunctionDef):
             continue
@@ -99,10 +76,10 @@ def _check_top_level(tree: ast.Module, entry: str) -> ProgramError | None:
         return _err("the top level may only hold functions, constant assignments and a docstring", stmt)
     funcs = [s for s in tree.body if isinstance(s, ast.FunctionDef) and s.name == entry]
     if not funcs:
-        return _err(f"the program must define a function '{entry}(frame, query)'")
-    args = funcs[0].args
-    if len(args.posonlyargs) + len(args.args) != 2 or args.vararg or args.kwarg or args.kwonlyargs:
-        return _err(f"'{entry}' must take exactly two arguments (frame, query)", funcs[0])
+        return _err(f"the program must define a function '{entry}({', '.join(args)})'")
+    a = funcs[0].args
+    if len(a.posonlyargs) + len(a.args) != len(args) or a.vararg or a.kwarg or a.kwonlyargs:
+        return _err(f"'{entry}' must take exactly {len(args)} arguments ({', '.join(args)})", funcs[0])
     if funcs[0].decorator_list or any(isinstance(s, ast.FunctionDef) and s.decorator_list for s in ast.walk(tree)):
         return _err("decorators are not allowed", funcs[0])
     return None
@@ -122,15 +99,17 @@ def _is_constant(node: ast.AST | None) -> bool:
     return False
 
 
-def validate_program(code: str, tools: Iterable[str], entry: str = ENTRY) -> ValidProgram | ProgramError:
-    """Check a program's source against the rules (module docstring); the parsed tree or the first error."""
+def validate_program(code: str, tools: Iterable[str], entry: str | None = None,
+                     contract: ProgramContract = PROGRAM_CONTRACT) -> ValidProgram | ProgramError:
+    """Check a program's source against the rules (module docstring) and the contract's names, with `tools`
+    callable and `entry` (default: the contract's) as its entry function; the parsed tree or the first error."""
     try:
-        return _validate(code, tools, entry)
+        return _validate(code, tools, entry or contract.entry, contract)
     except (RecursionError, MemoryError) as exc:
         return ProgramError("validation", type(exc).__name__, "the program is nested too deeply to check")
 
 
-def _validate(code: str, tools: Iterable[str], entry: str) -> ValidProgram | ProgramError:
+def _validate(code: str, tools: Iterable[str], entry: str, contract: ProgramContract) -> ValidProgram | ProgramError:
     if not isinstance(code, str) or not code.strip():
         return _err("the program is empty")
     if len(code) > _MAX_SOURCE_CHARS:
@@ -142,8 +121,9 @@ def _validate(code: str, tools: Iterable[str], entry: str) -> ValidProgram | Pro
     except (ValueError, MemoryError, RecursionError) as exc:
         return ProgramError("syntax", type(exc).__name__, str(exc) or "cannot parse")
     tool_names = set(tools)
-    allowed = set(SAFE_BUILTINS) | set(SAFE_EXCEPTIONS) | set(PROGRAM_TYPES) | tool_names | _assigned_names(tree)
-    shadowable = set(SAFE_BUILTINS) | set(SAFE_EXCEPTIONS) | set(PROGRAM_TYPES) | tool_names
+    shadowable = contract.names | tool_names
+    allowed = shadowable | _assigned_names(tree)
+    exceptions = contract.exception_names
     used: set[str] = set()
     for node in ast.walk(tree):
         if isinstance(node, tuple(_WHY)):
@@ -159,8 +139,8 @@ def _validate(code: str, tools: Iterable[str], entry: str) -> ValidProgram | Pro
                 return _err("a bare 'except:' is not allowed; name the exception (e.g. 'except ToolError:')", node)
             kinds = node.type.elts if isinstance(node.type, ast.Tuple) else [node.type]
             for k in kinds:
-                if not (isinstance(k, ast.Name) and k.id in SAFE_EXCEPTIONS):
-                    return _err(f"may only catch {', '.join(SAFE_EXCEPTIONS)}", node)
+                if not (isinstance(k, ast.Name) and k.id in exceptions):
+                    return _err(f"may only catch {', '.join(exceptions)}", node)
         if isinstance(node, ast.Name):
             if node.id.startswith("_"):
                 return _err(f"names starting with '_' are not allowed: '{node.id}'", node)
@@ -184,14 +164,12 @@ def _validate(code: str, tools: Iterable[str], entry: str) -> ValidProgram | Pro
                 return _err(f"assigning to attributes is not allowed ('.{node.attr} = ...')", node)
             if node.attr.startswith("_"):
                 return _err(f"attributes starting with '_' are not allowed: '.{node.attr}'", node)
-            if node.attr in FORBIDDEN_ATTRIBUTES:
+            if node.attr in contract.forbidden_attributes:
                 return _err(f"attribute '.{node.attr}' is not allowed", node)
         if isinstance(node, ast.Constant) and isinstance(node.value, str) and "__" in node.value:
             return _err("strings containing '__' are not allowed", node)
-    problem = _check_top_level(tree, entry)
+    problem = _check_top_level(tree, entry, contract.entry_args)
     if problem is not None:
         return problem
     return ValidProgram(tree, frozenset(used))
 
-
-assert set(SAFE_BUILTINS) - {"True", "False", "None"} <= set(dir(builtins))

@@ -15,12 +15,14 @@ from typing import Any
 
 import pytest
 
-from reasoner.llm import Completion, LLMClient, LLMError, Message
+from reasoner.llm import Completion, LLMClient, LLMError, LLMRequest, Message
 from reasoner.local_client import LocalLM, LocalLMConfig
-from reasoner.mock_client import RecordingLLM, ReplayLLM, ScriptedLLM, messages_key
 from reasoner.openai_client import MAX_RETRY_AFTER_S, OpenAIClient, OpenAIConfig
+from reasoner.replay_client import RecordingLLM, ReplayLLM, messages_key
+from reasoner.scripted_client import ScriptedLLM
 
 MESSAGES = [Message("system", "You write programs."), Message("user", "Find the red car.")]
+REQUEST = LLMRequest(MESSAGES)
 ENV_VARS = ("NEUSIS_LLM_BASE_URL", "NEUSIS_LLM_API_KEY", "OPENAI_API_KEY", "OPENAI_BASE_URL")
 
 
@@ -152,7 +154,7 @@ def test_normal_reply_and_request_body(server: FakeOpenAIServer) -> None:
     client = make_client(server.base_url, temperature=0.3, max_tokens=77, seed=5)
     assert isinstance(client, LLMClient)
     assert client.model_id == f"openai:tiny-coder@{server.base_url}"
-    result = client.complete(MESSAGES)
+    result = client.complete(REQUEST)
     assert isinstance(result, Completion)
     assert result.text == "result = find('car')"
     assert result.model == "served-tiny-coder"
@@ -166,7 +168,7 @@ def test_normal_reply_and_request_body(server: FakeOpenAIServer) -> None:
 
 
 def test_seed_is_omitted_when_unset(server: FakeOpenAIServer) -> None:
-    make_client(server.base_url).complete(MESSAGES)
+    make_client(server.base_url).complete(REQUEST)
     assert "seed" not in server.requests[0]
     assert server.requests[0]["temperature"] == 0.0 and server.requests[0]["max_tokens"] == 1024
 
@@ -175,7 +177,7 @@ def test_missing_usage_and_model_fall_back(server: FakeOpenAIServer) -> None:
     body = FakeOpenAIServer.completion("ok", {})
     del body["usage"], body["model"]
     server.script = [Reply(body=body)]
-    result = make_client(server.base_url).complete(MESSAGES)
+    result = make_client(server.base_url).complete(REQUEST)
     assert result.model == "tiny-coder"
     assert (result.usage.prompt_tokens, result.usage.completion_tokens) == (0, 0)
 
@@ -185,7 +187,7 @@ def test_slow_server_times_out_after_bounded_retries(server: FakeOpenAIServer) -
     sleep = SleepLog()
     client = make_client(server.base_url, sleep, timeout_s=0.2, max_retries=2, retry_backoff_s=0.5)
     with pytest.raises(LLMError) as info:
-        client.complete(MESSAGES)
+        client.complete(REQUEST)
     assert info.value.kind == "timeout" and info.value.retryable
     assert info.value.attempts == 3
     assert len(server.requests) == 3
@@ -196,7 +198,7 @@ def test_slow_server_times_out_after_bounded_retries(server: FakeOpenAIServer) -
 def test_rate_limit_then_success(server: FakeOpenAIServer) -> None:
     server.script = [Reply(status=429, body=error_body("slow down", "rate_limit_error"))]
     sleep = SleepLog()
-    result = make_client(server.base_url, sleep, retry_backoff_s=0.25).complete(MESSAGES)
+    result = make_client(server.base_url, sleep, retry_backoff_s=0.25).complete(REQUEST)
     assert result.text == "result = find('car')"
     assert result.attempts == 2 and len(server.requests) == 2
     assert sleep.delays == [0.25]
@@ -208,7 +210,7 @@ def test_retry_after_header_is_honoured_and_capped(server: FakeOpenAIServer) -> 
         Reply(status=429, body=error_body("wait"), headers={"Retry-After": "100000"}),
     ]
     sleep = SleepLog()
-    result = make_client(server.base_url, sleep).complete(MESSAGES)
+    result = make_client(server.base_url, sleep).complete(REQUEST)
     assert result.attempts == 3
     assert sleep.delays == [3.0, MAX_RETRY_AFTER_S]
 
@@ -216,7 +218,7 @@ def test_retry_after_header_is_honoured_and_capped(server: FakeOpenAIServer) -> 
 def test_rate_limit_exhausted(server: FakeOpenAIServer) -> None:
     server.script = [Reply(status=429, body=error_body("quota"))] * 2
     with pytest.raises(LLMError) as info:
-        make_client(server.base_url, max_retries=1).complete(MESSAGES)
+        make_client(server.base_url, max_retries=1).complete(REQUEST)
     assert info.value.kind == "rate_limit" and info.value.status == 429 and info.value.attempts == 2
     assert "quota" in str(info.value)
 
@@ -224,14 +226,14 @@ def test_rate_limit_exhausted(server: FakeOpenAIServer) -> None:
 def test_server_error_then_success(server: FakeOpenAIServer) -> None:
     server.script = [Reply(status=500, body=error_body("boom", "server_error"))]
     sleep = SleepLog()
-    result = make_client(server.base_url, sleep).complete(MESSAGES)
+    result = make_client(server.base_url, sleep).complete(REQUEST)
     assert result.attempts == 2 and len(sleep.delays) == 1
 
 
 def test_server_error_exhausted(server: FakeOpenAIServer) -> None:
     server.script = [Reply(status=503, body=error_body("overloaded"))] * 3
     with pytest.raises(LLMError) as info:
-        make_client(server.base_url).complete(MESSAGES)
+        make_client(server.base_url).complete(REQUEST)
     assert info.value.kind == "http" and info.value.status == 503 and info.value.attempts == 3
     assert "503" in str(info.value) and "overloaded" in str(info.value)
 
@@ -241,7 +243,7 @@ def test_client_errors_fail_fast(server: FakeOpenAIServer, status: int) -> None:
     server.script = [Reply(status=status, body=error_body(f"the server says no ({status})"))]
     sleep = SleepLog()
     with pytest.raises(LLMError) as info:
-        make_client(server.base_url, sleep).complete(MESSAGES)
+        make_client(server.base_url, sleep).complete(REQUEST)
     err = info.value
     assert err.kind == "http" and err.status == status and err.attempts == 1 and not err.retryable
     assert len(server.requests) == 1 and sleep.delays == []
@@ -252,7 +254,7 @@ def test_client_errors_fail_fast(server: FakeOpenAIServer, status: int) -> None:
 
 def test_wrong_base_url_path_is_a_404(server: FakeOpenAIServer) -> None:
     with pytest.raises(LLMError) as info:
-        make_client(server.base_url.removesuffix("/v1") + "/nope").complete(MESSAGES)
+        make_client(server.base_url.removesuffix("/v1") + "/nope").complete(REQUEST)
     assert info.value.kind == "http" and info.value.status == 404 and "no route" in str(info.value)
 
 
@@ -272,7 +274,7 @@ def test_wrong_base_url_path_is_a_404(server: FakeOpenAIServer) -> None:
 def test_bad_responses(server: FakeOpenAIServer, reply: Reply) -> None:
     server.script = [reply]
     with pytest.raises(LLMError) as info:
-        make_client(server.base_url).complete(MESSAGES)
+        make_client(server.base_url).complete(REQUEST)
     assert info.value.kind == "bad_response" and info.value.attempts == 1
     assert len(server.requests) == 1  # a malformed answer is not retried
 
@@ -281,7 +283,7 @@ def test_server_down_is_a_connection_error_after_retries() -> None:
     sleep = SleepLog()
     client = make_client(f"http://127.0.0.1:{unused_port()}/v1", sleep, max_retries=2)
     with pytest.raises(LLMError) as info:
-        client.complete(MESSAGES)
+        client.complete(REQUEST)
     assert info.value.kind == "connection" and info.value.attempts == 3 and len(sleep.delays) == 2
     assert "127.0.0.1" in str(info.value)
 
@@ -289,7 +291,7 @@ def test_server_down_is_a_connection_error_after_retries() -> None:
 def test_no_retries_when_max_retries_is_zero() -> None:
     sleep = SleepLog()
     with pytest.raises(LLMError) as info:
-        make_client(f"http://127.0.0.1:{unused_port()}/v1", sleep, max_retries=0).complete(MESSAGES)
+        make_client(f"http://127.0.0.1:{unused_port()}/v1", sleep, max_retries=0).complete(REQUEST)
     assert info.value.attempts == 1 and sleep.delays == []
 
 
@@ -321,14 +323,14 @@ def test_env_base_url_and_keys(server: FakeOpenAIServer, monkeypatch: pytest.Mon
     monkeypatch.setenv("OPENAI_API_KEY", "sk-openai")
     client = OpenAIClient(OpenAIConfig(model="m"), sleep=SleepLog())
     assert client.model_id == f"openai:m@{server.base_url}"
-    client.complete(MESSAGES)
+    client.complete(REQUEST)
     assert server.headers[-1]["authorization"] == "Bearer sk-openai"
 
     monkeypatch.setenv("NEUSIS_LLM_API_KEY", "sk-neusis")  # takes precedence over OPENAI_API_KEY
-    OpenAIClient(OpenAIConfig(model="m"), sleep=SleepLog()).complete(MESSAGES)
+    OpenAIClient(OpenAIConfig(model="m"), sleep=SleepLog()).complete(REQUEST)
     assert server.headers[-1]["authorization"] == "Bearer sk-neusis"
 
-    OpenAIClient(OpenAIConfig(model="m", api_key="sk-explicit"), sleep=SleepLog()).complete(MESSAGES)
+    OpenAIClient(OpenAIConfig(model="m", api_key="sk-explicit"), sleep=SleepLog()).complete(REQUEST)
     assert server.headers[-1]["authorization"] == "Bearer sk-explicit"
 
 
@@ -345,28 +347,28 @@ def test_openai_default_url_with_key_only(monkeypatch: pytest.MonkeyPatch) -> No
 
 def test_scripted_llm_plays_its_script() -> None:
     llm = ScriptedLLM(
-        ["first", lambda msgs: f"echo {msgs[-1].content}", LLMError("timeout", "scripted timeout"), "last"],
+        ["first", lambda request: f"echo {request.messages[-1].content}", LLMError("timeout", "scripted timeout"), "last"],
         model_id="mock:test",
     )
     assert isinstance(llm, LLMClient) and llm.model_id == "mock:test"
-    assert llm.complete(MESSAGES).text == "first"
-    assert llm.complete(MESSAGES).text == "echo Find the red car."
+    assert llm.complete(REQUEST).text == "first"
+    assert llm.complete(REQUEST).text == "echo Find the red car."
     with pytest.raises(LLMError, match="scripted timeout"):
-        llm.complete(MESSAGES)
-    result = llm.complete([Message("user", "again")])
+        llm.complete(REQUEST)
+    result = llm.complete(LLMRequest([Message("user", "again")]))
     assert result.text == "last" and result.model == "mock:test"
-    assert len(llm.calls) == 4 and llm.calls[3] == [Message("user", "again")]
+    assert len(llm.calls) == 4 and llm.calls[3].messages == (Message("user", "again"),)
     with pytest.raises(LLMError) as info:
-        llm.complete(MESSAGES)
+        llm.complete(REQUEST)
     assert info.value.kind == "bad_response" and "no more responses (4 used)" in str(info.value)
 
 
 def test_scripted_llm_exception_class_and_bad_callable() -> None:
-    llm = ScriptedLLM([ValueError, lambda msgs: None])  # type: ignore[list-item,return-value]
+    llm = ScriptedLLM([ValueError, lambda request: None])  # type: ignore[list-item,return-value]
     with pytest.raises(ValueError):
-        llm.complete(MESSAGES)
+        llm.complete(REQUEST)
     with pytest.raises(LLMError, match="not text"):
-        llm.complete(MESSAGES)
+        llm.complete(REQUEST)
 
 
 # --------------------------------------------------------------------------- RecordingLLM + ReplayLLM
@@ -378,7 +380,7 @@ def test_record_then_replay_round_trip(tmp_path: Path) -> None:
     inner = ScriptedLLM(["a1", "b1", "a2"], model_id="openai:tiny@local")
     recorder = RecordingLLM(inner, path)
     assert recorder.model_id == "openai:tiny@local"
-    texts = [recorder.complete(MESSAGES).text, recorder.complete(other).text, recorder.complete(MESSAGES).text]
+    texts = [recorder.complete(REQUEST).text, recorder.complete(LLMRequest(other)).text, recorder.complete(REQUEST).text]
     assert texts == ["a1", "b1", "a2"]
 
     lines = path.read_text(encoding="utf-8").splitlines()
@@ -393,12 +395,12 @@ def test_record_then_replay_round_trip(tmp_path: Path) -> None:
     assert replay.model_id == "replay:openai:tiny@local"
     assert len(replay) == 3
     # a prompt recorded twice replays in order, then repeats its last answer
-    assert [replay.complete(MESSAGES).text for _ in range(3)] == ["a1", "a2", "a2"]
-    assert replay.complete(other).text == "b1"
+    assert [replay.complete(REQUEST).text for _ in range(3)] == ["a1", "a2", "a2"]
+    assert replay.complete(LLMRequest(other)).text == "b1"
     assert ReplayLLM(path, model_id="fixture").model_id == "fixture"
 
     with pytest.raises(LLMError) as info:
-        replay.complete([Message("user", "never recorded")])
+        replay.complete(LLMRequest([Message("user", "never recorded")]))
     assert info.value.kind == "bad_response"
     assert "no recorded response for this prompt" in str(info.value) and str(path) in str(info.value)
 
@@ -413,18 +415,18 @@ def test_recording_does_not_record_failures(tmp_path: Path) -> None:
     path = tmp_path / "llm.jsonl"
     recorder = RecordingLLM(ScriptedLLM([LLMError("http", "nope", status=400), "ok"]), path)
     with pytest.raises(LLMError):
-        recorder.complete(MESSAGES)
+        recorder.complete(REQUEST)
     assert not path.exists()
-    recorder.complete(MESSAGES)
+    recorder.complete(REQUEST)
     assert len(path.read_text().splitlines()) == 1
 
 
 def test_recording_after_a_torn_line_keeps_records_separate(tmp_path: Path) -> None:
     path = tmp_path / "llm.jsonl"
-    RecordingLLM(ScriptedLLM(["one"]), path).complete(MESSAGES)
+    RecordingLLM(ScriptedLLM(["one"]), path).complete(REQUEST)
     with open(path, "a", encoding="utf-8") as f:
         f.write('{"key": "trunc')  # an interrupted write
-    RecordingLLM(ScriptedLLM(["two"]), path).complete([Message("user", "next")])
+    RecordingLLM(ScriptedLLM(["two"]), path).complete(LLMRequest([Message("user", "next")]))
     lines = path.read_text().splitlines()
     assert len(lines) == 3 and json.loads(lines[2])["text"] == "two"
     with pytest.raises(ValueError, match="line 2"):
@@ -443,7 +445,7 @@ def test_recording_after_a_torn_line_keeps_records_separate(tmp_path: Path) -> N
 )
 def test_corrupt_replay_line_is_named(tmp_path: Path, bad_line: str) -> None:
     path = tmp_path / "llm.jsonl"
-    RecordingLLM(ScriptedLLM(["one", "two"]), path).complete(MESSAGES)
+    RecordingLLM(ScriptedLLM(["one", "two"]), path).complete(REQUEST)
     with open(path, "a", encoding="utf-8") as f:
         f.write("\n" + bad_line + "\n")  # a blank line 2 is skipped; line 3 is bad
     with pytest.raises(ValueError) as info:
@@ -494,12 +496,12 @@ def test_local_lm_generates_new_text(tiny_checkpoint: Path) -> None:
     llm = LocalLM(LocalLMConfig(path=str(tiny_checkpoint), max_new_tokens=8))
     assert isinstance(llm, LLMClient)
     assert llm.model_id == f"local:{tiny_checkpoint}"
-    result = llm.complete(MESSAGES)
+    result = llm.complete(REQUEST)
     assert isinstance(result.text, str) and result.text
     assert "Find the red car" not in result.text  # only the new tokens come back
     assert result.model == llm.model_id and result.attempts == 1 and result.seconds > 0
     assert result.usage.prompt_tokens > 0 and 0 < result.usage.completion_tokens <= 8
-    assert llm.complete(MESSAGES).text == result.text  # greedy decoding is deterministic
+    assert llm.complete(REQUEST).text == result.text  # greedy decoding is deterministic
 
 
 def test_local_lm_uses_a_chat_template(tiny_checkpoint: Path, tmp_path: Path) -> None:
@@ -515,7 +517,7 @@ def test_local_lm_uses_a_chat_template(tiny_checkpoint: Path, tmp_path: Path) ->
         "{% if add_generation_prompt %}<assistant>{% endif %}"
     )
     tokenizer.save_pretrained(path)
-    result = LocalLM(LocalLMConfig(path=str(path), max_new_tokens=4)).complete(MESSAGES)
+    result = LocalLM(LocalLMConfig(path=str(path), max_new_tokens=4)).complete(REQUEST)
     assert isinstance(result.text, str) and result.usage.completion_tokens <= 4
 
 
@@ -523,7 +525,7 @@ def test_local_lm_sampling(tiny_checkpoint: Path) -> None:
     import torch
 
     torch.manual_seed(0)
-    result = LocalLM(LocalLMConfig(path=str(tiny_checkpoint), max_new_tokens=4, temperature=0.8)).complete(MESSAGES)
+    result = LocalLM(LocalLMConfig(path=str(tiny_checkpoint), max_new_tokens=4, temperature=0.8)).complete(REQUEST)
     assert isinstance(result.text, str)
 
 

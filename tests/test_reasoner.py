@@ -14,17 +14,17 @@ from pathlib import Path
 import pytest
 
 from mission.descriptions import parse_description
-from reasoner import (EOIQuery, LLMError, Program, ProgramCache, PromptSet, Reasoner, Sandbox, SandboxConfig,
-                      extract_code, synthesize, validate_program)
+from reasoner import (PROGRAM_CONTRACT, EOIQuery, LLMError, Program, ProgramCache, PromptSet, Reasoner, Sandbox,
+                      SandboxConfig, extract_code, synthesize, validate_program)
 from reasoner.cache import CacheWarning, cache_dir
-from reasoner.clients import mock_reply
-from reasoner.mock_client import ScriptedLLM
+from reasoner.scripted_client import ScriptedLLM
 from reasoner.openai_client import OpenAIClient, OpenAIConfig
 from reasoner.prompts import PROMPTS_DIR, PromptError
 from reasoner.synthesizer import MODEL_ID
 from tools.registry import Registry
 
 REGISTRY = Registry.discover()
+CONTRACT = PROGRAM_CONTRACT.for_registry(REGISTRY)
 TOOLS = sorted(REGISTRY.tools)
 GOOD = synthesize(parse_description("a red SUV"), TOOLS).code
 
@@ -48,7 +48,7 @@ def fenced(code: str) -> str:
 
 def test_prompt_shows_the_registry_api_examples_and_description() -> None:
     prompts = PromptSet.load()
-    msgs = prompts.messages(parse_description("a blue or green sedan"), REGISTRY.api_description())
+    msgs = prompts.messages(parse_description("a blue or green sedan"), CONTRACT)
     assert [m.role for m in msgs] == ["system", "user"]
     assert REGISTRY.api_description() in msgs[0].content
     assert 'Write the program for this description: "a blue or green sedan"' in msgs[1].content
@@ -128,7 +128,7 @@ def test_errors_are_fed_back_until_the_llm_gets_it_right(sandbox: Sandbox) -> No
     assert rec.source == "llm" and len(rec.attempts) == 4
     assert "unknown name 'detect_cars'" in rec.attempts[1].error
     assert rec.attempts[2].error.startswith(("runtime", "return_type"))
-    fourth = llm.calls[3]
+    fourth = llm.calls[3].messages
     assert fourth[-1].role == "user" and "Your program failed" in fourth[-1].content and "return" in fourth[-1].content
     assert [m.role for m in fourth] == ["system", "user", "assistant", "user", "assistant", "user", "assistant", "user"]
 
@@ -353,8 +353,3 @@ def test_cli_reason_bad_description_is_one_line(capsys) -> None:
     assert err.startswith("neusis: error:") and "names no colour" in err and err.count("\n") == 1
 
 
-def test_mock_llm_answers_like_a_competent_model() -> None:
-    from reasoner.llm import Message
-
-    answer = mock_reply(TOOLS)([Message("user", 'Write the program for this description: "a red car"')])
-    assert "```python" in answer and "classify_object_attributes" in answer

@@ -1,0 +1,339 @@
+"""The restricted executor: validated programs compiled into the contract's globals, run on frames under a time budget.
+
+The time budget is a SIGALRM timer that stops a program between two bytecodes (deferred while a tool
+runs); its handler is installed only around a timed run and the previous one restored after, and only
+in the main thread (elsewhere programs run untimed). Tool results are shared between the programs of a
+frame; each program gets its own instance of every stateful tool.
+"""
+
+from __future__ import annotations
+
+import __future__
+import dataclasses
+import gc
+import reprlib
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from types import FunctionType
+from typing import Any
+
+from mission.frame import Frame
+from tools.types import Detection
+
+from .contract import ProgramContract, ToolError
+from .doubles import contract_doubles, trial_frame
+from .program import Candidate, EOIQuery, Program, ProgramError
+from .sandbox_config import (ALARM_REPEAT_S, MAX_MESSAGE_CHARS, MAX_PRINT_CHARS, MESSAGE_REPR_LIMITS, WARM_UP_FRAME,
+                             SandboxConfig)
+from .validate import validate_program
+
+#: Tools that keep state across frames: each program gets its own instance (its own tracker).
+STATEFUL_TOOLS = ("track",)
+
+
+class SandboxTimeout(BaseException):
+    """Raised inside a program that overran its time budget (not catchable by `except Exception`)."""
+
+
+@dataclass(frozen=True)
+class ToolCall:
+    """One tool call of a traced run: the tool, its arguments, its result, and whether it came from the frame's memo."""
+
+    tool: str
+    args: tuple[Any, ...]
+    result: Any
+    seconds: float
+    shared: bool
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ExecResult:
+    """One program run: its candidates, or a structured error; wall time and captured prints."""
+
+    candidates: tuple[Candidate, ...] = ()
+    error: ProgramError | None = None
+    seconds: float = 0.0
+    prints: tuple[str, ...] = ()
+    calls: tuple[ToolCall, ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+@dataclass
+class _State:
+    in_tool: int = 0
+    armed: bool = False
+    expired: bool = False
+    memo: dict[Any, Any] = field(default_factory=dict)
+    tracked: dict[str, Any] = field(default_factory=dict)
+    prints: list[str] = field(default_factory=list)
+    calls: list[ToolCall] | None = None
+    full_frame: Any = None
+    program_frame: Any = None
+
+
+def _key(value: Any) -> Any:
+    if isinstance(value, (str, int, float, bool, type(None), Detection)):
+        return value
+    if isinstance(value, (list, tuple)):
+        return tuple(_key(v) for v in value)
+    return ("id", id(value))
+
+
+def _fresh_container(value: Any) -> Any:
+    """A tool result as a program receives it: lists are copied, so one program cannot change another's."""
+    return list(value) if isinstance(value, list) else value
+
+
+def error_message(exc: BaseException) -> str:
+    """A bounded description of an exception (its str could be huge or slow)."""
+    r = reprlib.Repr()
+    for name, value in MESSAGE_REPR_LIMITS.items():
+        setattr(r, name, value)
+    args = exc.args
+    if len(args) == 1 and isinstance(args[0], str):
+        return args[0][:MAX_MESSAGE_CHARS]
+    return ", ".join(r.repr(a) for a in args[:3])[:MAX_MESSAGE_CHARS]
+
+
+def _captured_print(state: _State, max_lines: int) -> Callable[..., None]:
+    """The `print` programs get: the first `max_lines` lines go to `state.prints`, nothing to the terminal."""
+
+    def print_(*args: Any, sep: str = " ", end: str = "") -> None:
+        """Captured print."""
+        if len(state.prints) < max_lines:
+            state.prints.append(sep.join(str(a) for a in args)[:MAX_PRINT_CHARS])
+
+    return print_
+
+
+def _line(key: str) -> int | None:
+    """The innermost line of the running program in the current exception's traceback."""
+    tb = sys.exc_info()[2]
+    line = None
+    while tb is not None:
+        if tb.tb_frame.f_code.co_filename == f"<program {key}>":
+            line = tb.tb_lineno
+        tb = tb.tb_next
+    return line
+
+
+class Executor:
+    """Compiles programs into restricted globals and runs them on frames (the part a worker holds)."""
+
+    def __init__(self, tools: dict[str, Callable[..., Any]], config: SandboxConfig, contract: ProgramContract,
+                 reset: Callable[[], None] | None = None, fresh: Callable[[str], Callable[..., Any]] | None = None) -> None:
+        self.config = config
+        self.contract = contract
+        self.state = _State()
+        self._reset = reset
+        self._fresh = fresh
+        self._tools = {name: self._wrap(name, impl) for name, impl in tools.items()}
+        doubles = {**tools, **contract_doubles(contract.tools)}
+        self._doubles = {name: self._wrap(name, impl, "trial") for name, impl in doubles.items()}
+        self._own: dict[str, dict[str, Callable[..., Any]]] = {}  # program key -> its own stateful tools
+        self.programs: dict[str, FunctionType] = {}
+
+    # ----------------------------------------------------------------------------------- tools
+    def _wrap(self, name: str, impl: Callable[..., Any], scope: str = "") -> Callable[..., Any]:
+        state = self.state
+        stateful = name in STATEFUL_TOOLS
+
+        def call(*args: Any, **kwargs: Any) -> Any:
+            if args and args[0] is state.program_frame and state.full_frame is not None:
+                args = (state.full_frame, *args[1:])  # tools see the whole frame, programs not its ground truth
+            key = (name, scope, _key(args), _key(tuple(sorted(kwargs.items()))))
+            hit = state.memo.get(key)
+            if hit is not None:
+                if state.calls is not None:
+                    state.calls.append(ToolCall(name, args, hit[0], 0.0, True, dict(kwargs)))
+                return _fresh_container(hit[0])
+            if stateful and scope in state.tracked:
+                raise ToolError(f"{name} was already called in this frame with other detections; call it once per frame")
+            state.in_tool += 1
+            t0 = time.perf_counter()
+            try:
+                out = impl(*args, **kwargs)
+            except (ValueError, TypeError, KeyError, IndexError) as exc:
+                raise ToolError(f"{name}: {exc}") from None
+            finally:
+                state.in_tool -= 1
+            if state.expired:
+                raise SandboxTimeout()
+            state.memo[key] = (out, args, kwargs)  # the arguments stay alive: their ids stay unique
+            if state.calls is not None:
+                state.calls.append(ToolCall(name, args, out, time.perf_counter() - t0, False, dict(kwargs)))
+            if stateful:
+                state.tracked[scope] = key
+            return _fresh_container(out)
+
+        call.__name__ = name
+        call.__qualname__ = name
+        call.__doc__ = getattr(impl, "__doc__", None)
+        return call
+
+    def warm_up(self) -> None:
+        """Call `find` once on a synthetic frame (starting the tools' threads and pools), then forget it."""
+        try:
+            self._tools["find"](trial_frame(*WARM_UP_FRAME), "car")
+        except Exception:  # noqa: BLE001 - a backend may need more than a synthetic frame
+            pass
+        self.begin_frame()
+
+    def _on_alarm(self, signum: int, frame: Any) -> None:
+        if not self.state.armed:
+            return  # an alarm still pending after the run was disarmed
+        if self.state.in_tool:
+            self.state.expired = True
+            return
+        raise SandboxTimeout()
+
+    # -------------------------------------------------------------------------------- programs
+
+    def _tools_for(self, key: str) -> dict[str, Callable[..., Any]]:
+        """The tools a program sees: the shared ones, with its own instance of each stateful tool."""
+        tools = dict(self._tools)
+        if self._fresh is not None:
+            own = self._own.setdefault(key, {})
+            for name in STATEFUL_TOOLS:
+                if name in tools:
+                    own.setdefault(name, self._fresh(name))
+                    tools[name] = self._wrap(name, own[name], key)
+        return tools
+
+    def compile(self, key: str, program: Program, doubles: bool = False) -> FunctionType | ProgramError:
+        """Validate and define a program; its entry function, or the error."""
+        tools = self._doubles if doubles else self._tools_for(key)
+        checked = validate_program(program.code, tools, program.entry, self.contract)
+        if isinstance(checked, ProgramError):
+            return checked
+        g = self.contract.program_globals(tools, _captured_print(self.state, self.config.max_print_lines))
+        try:
+            # annotations stay strings (never evaluated); nothing is inherited from this module
+            code = compile(checked.tree, f"<program {key}>", "exec", flags=__future__.annotations.compiler_flag,
+                           dont_inherit=True)
+            result = self._timed(lambda: exec(code, g), key)  # the top level only defines functions and constants
+        except SyntaxError as exc:
+            return ProgramError("syntax", "SyntaxError", exc.msg or "invalid syntax", exc.lineno)
+        except (RecursionError, MemoryError, ValueError) as exc:
+            return ProgramError("syntax", type(exc).__name__, "the program cannot be compiled (too deeply nested?)")
+        if isinstance(result, ProgramError):
+            return result
+        func = g.get(program.entry)
+        if not isinstance(func, FunctionType):
+            return ProgramError("validation", "ValidationError", f"'{program.entry}' is not a function")
+        return func
+
+    def load(self, key: str, program: Program) -> ProgramError | None:
+        """Compile a program for later runs under `key`."""
+        func = self.compile(key, program)
+        if isinstance(func, ProgramError):
+            return func
+        self.programs[key] = func
+        return None
+
+    def _timed(self, body: Callable[[], Any], key: str) -> Any:
+        """Run `body` under the time budget (SIGALRM, main thread only); its value, or a ProgramError."""
+        state = self.state
+        state.expired = False
+        budget = self.config.time_budget_ms / 1000.0
+        timed = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGALRM, self._on_alarm) if timed else None
+        try:
+            if timed:
+                state.armed = True
+                signal.setitimer(signal.ITIMER_REAL, budget, ALARM_REPEAT_S)  # repeats until disarmed
+            try:
+                return body()
+            finally:
+                if timed:
+                    state.armed = False
+                    signal.setitimer(signal.ITIMER_REAL, 0)
+        except SandboxTimeout:
+            return ProgramError("timeout", "Timeout", f"the program ran longer than its budget of "
+                                f"{self.config.time_budget_ms:g} ms", _line(key))
+        except MemoryError:
+            gc.collect()
+            return ProgramError("memory", "MemoryError", f"the program exceeded the memory budget of "
+                                f"{self.config.memory_budget_mb:g} MB", _line(key))
+        except RecursionError:
+            return ProgramError("runtime", "RecursionError", "maximum recursion depth exceeded", _line(key))
+        except ToolError as exc:
+            return ProgramError("tool", "ToolError", error_message(exc), _line(key))
+        except Exception as exc:  # noqa: BLE001 - every program failure becomes a structured error
+            return ProgramError("runtime", type(exc).__name__, error_message(exc), _line(key))
+        finally:
+            state.in_tool = 0
+            if timed:
+                signal.signal(signal.SIGALRM, previous if previous is not None else signal.SIG_DFL)
+
+    def _run(self, func: FunctionType, key: str, frame: Frame, query: EOIQuery) -> ExecResult:
+        self.state.prints = []
+        self.state.calls = [] if self.config.trace else None
+        t0 = time.perf_counter()
+        value = self._timed(lambda: func(frame, query), key)
+        seconds = time.perf_counter() - t0
+        prints = tuple(self.state.prints)
+        calls = tuple(self.state.calls or ())
+        self.state.calls = None
+        if isinstance(value, ProgramError):
+            return ExecResult(error=value, seconds=seconds, prints=prints, calls=calls)
+        result = self.contract.result
+        if not isinstance(value, list) or not all(isinstance(c, result) for c in value):
+            what = type(value).__name__ if not isinstance(value, list) else "a list holding " + ", ".join(
+                sorted({type(c).__name__ for c in value if not isinstance(c, result)}))
+            return ExecResult(error=ProgramError("return_type", "TypeError",
+                                                 f"the program must return a list of {result.__name__}, got {what}"),
+                              seconds=seconds, prints=prints, calls=calls)
+        if len(value) > self.config.max_candidates:
+            return ExecResult(error=ProgramError("return_type", "ValueError", f"the program returned {len(value)} "
+                                                 f"candidates (at most {self.config.max_candidates})"),
+                              seconds=seconds, prints=prints, calls=calls)
+        return ExecResult(tuple(value), None, seconds, prints, calls)
+
+    def begin_frame(self, frame: Frame | None = None) -> None:
+        """Forget the previous frame's tool results; programs get `frame` without its ground truth (seg)."""
+        self.state.memo = {}
+        self.state.tracked = {}
+        self.state.full_frame = frame
+        self.state.program_frame = dataclasses.replace(frame, seg=None) if frame is not None else None
+
+    def run(self, key: str, frame: Frame, query: EOIQuery) -> ExecResult:
+        """Run a loaded program on a frame (tool results shared with the frame's other runs)."""
+        func = self.programs.get(key)
+        if func is None:
+            raise KeyError(f"no program loaded under {key!r}")
+        if frame is not self.state.full_frame:
+            self.begin_frame(frame)
+        return self._run(func, key, self.state.program_frame, query)
+
+    def trial(self, program: Program, query: EOIQuery) -> ExecResult:
+        """Compile and run a program once against the contract doubles on a synthetic frame."""
+        func = self.compile("trial", program, doubles=True)
+        if isinstance(func, ProgramError):
+            return ExecResult(error=func)
+        st = self.state
+        saved = (st.memo, st.tracked, st.full_frame, st.program_frame)
+        self.begin_frame()
+        try:
+            return self._run(func, "trial", trial_frame(), query)
+        finally:
+            st.memo, st.tracked, st.full_frame, st.program_frame = saved
+
+    def reset(self) -> None:
+        """Forget per-mission tool state: the shared tools' and every program's own (trackers)."""
+        self.begin_frame()
+        if self._reset is not None:
+            self._reset()
+        for own in self._own.values():
+            for impl in own.values():
+                r = getattr(impl, "reset", None)
+                if callable(r):
+                    r()

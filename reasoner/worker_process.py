@@ -1,0 +1,227 @@
+"""The sandbox worker seen from the parent: started on demand, asked over a socket, killed and restarted when it fails.
+
+A worker is started at the first request, over an authenticated Unix socket (not a `multiprocessing`
+spawn, which re-imports the caller's `__main__`). It is killed when it overruns a request by the
+config's `hard_timeout_s` and restarted, with the programs loaded so far, at the next request; a
+worker that died between requests is restarted too. Each kill or death counts in `restarts`.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from multiprocessing.connection import Connection, Listener
+from typing import Any
+
+from mission.frame import Frame
+from tools.toolkit import ToolConfig, ToolResources
+
+from . import worker
+from .executor import ExecResult
+from .framebuffer import FrameWriter
+from .program import EOIQuery, Program, ProgramError
+from .sandbox_config import (DEATH_CHECK_S, KILL_WAIT_S, RELOAD_TIMEOUT_S, RESET_TIMEOUT_S, STOP_GRACE_S, TRIAL_STEPS,
+                             WORKER_START_TIMEOUT_S, SandboxConfig)
+
+
+class SandboxError(RuntimeError):
+    """The sandbox itself failed (the worker could not start, or died)."""
+
+
+class WorkerProcess:
+    """One worker process at a time, serving load, trial, reset and frame requests; see the module docstring."""
+
+    def __init__(self, tools: ToolConfig, resources: ToolResources, config: SandboxConfig) -> None:
+        self.tools = tools
+        self.resources = resources
+        self.config = config
+        self.programs: dict[str, Program] = {}  # loaded into every new worker
+        self.restarts = 0
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._conn: Connection | None = None
+        self._frames: FrameWriter | None = None
+        self._holds_frame = False  # the worker holds the last frame sent (for same_frame runs)
+
+    # ------------------------------------------------------------------------------ lifecycle
+    def _start(self) -> None:
+        key = secrets.token_bytes(16)
+        with tempfile.TemporaryDirectory(prefix="neusis-sandbox-") as tmp:
+            address = os.path.join(tmp, "socket")
+            with Listener(address, family="AF_UNIX", authkey=key) as listener:
+                # the worker imports what this process can (plugin tool modules included)
+                path = os.pathsep.join(p for p in sys.path if p)
+                env = {"OMP_WAIT_POLICY": "PASSIVE",  # idle OpenMP threads must not spin on cores the parent needs
+                       **os.environ, worker.KEY_ENV: key.hex(), "PYTHONPATH": path}
+                self._proc = subprocess.Popen([sys.executable, "-m", worker.__name__, address], env=env,
+                                              stdin=subprocess.DEVNULL)
+                listener._listener._socket.settimeout(WORKER_START_TIMEOUT_S)  # type: ignore[attr-defined]
+                try:
+                    parent = listener.accept()
+                except OSError:
+                    self._kill()
+                    raise SandboxError(f"the sandbox worker did not connect within {WORKER_START_TIMEOUT_S:g} s") from None
+        self._conn = parent
+        if self._frames is None:
+            self._frames = FrameWriter()
+        parent.send((self.tools, self.resources, self.config, str(self._frames.path)))
+        if not parent.poll(WORKER_START_TIMEOUT_S):
+            self._kill()
+            raise SandboxError(f"the sandbox worker did not start within {WORKER_START_TIMEOUT_S:g} s")
+        try:
+            status, info = parent.recv()
+        except EOFError:
+            self._kill()
+            raise SandboxError("the sandbox worker died while starting") from None
+        if status != "ready":
+            self._kill()
+            raise SandboxError(f"the sandbox worker could not build the tools: {info}")
+        if self.programs:
+            self._request(("load", dict(self.programs)), RELOAD_TIMEOUT_S)
+
+    def _alive(self) -> bool:
+        return self._proc is not None and self._proc.poll() is None
+
+    def _kill(self) -> None:
+        self._holds_frame = False
+        if self._alive():
+            assert self._proc is not None
+            self._proc.kill()
+            self._proc.wait(KILL_WAIT_S)
+        if self._conn is not None:
+            self._conn.close()
+        self._proc, self._conn = None, None
+
+    def _lost(self) -> None:
+        """Kill the worker after a failed request; the next request starts a new one."""
+        self._kill()
+        self.restarts += 1
+
+    def _ensure(self) -> Connection:
+        if self._conn is None or not self._alive():
+            if self._conn is not None:  # died between calls (OOM killer, an outside kill)
+                self._lost()
+            self._start()
+        assert self._conn is not None
+        return self._conn
+
+    def _request(self, msg: tuple[Any, ...], timeout_s: float) -> Any:
+        conn = self._ensure()
+        try:
+            conn.send(msg)
+        except OSError:
+            self._lost()
+            raise SandboxError("the sandbox worker died") from None
+        if not conn.poll(timeout_s):
+            self._lost()
+            raise TimeoutError(f"the sandbox worker did not answer within {timeout_s:g} s")
+        try:
+            return conn.recv()[1]
+        except EOFError:
+            self._lost()
+            raise SandboxError("the sandbox worker died") from None
+
+    def close(self) -> None:
+        """Stop the worker."""
+        if self._conn is not None:
+            try:
+                self._conn.send(("stop",))
+            except (OSError, ValueError):
+                pass
+            if self._proc is not None:
+                try:
+                    self._proc.wait(STOP_GRACE_S)
+                except subprocess.TimeoutExpired:
+                    pass
+        self._kill()
+        if self._frames is not None:
+            self._frames.close()
+            self._frames = None
+
+    @property
+    def pid(self) -> int | None:
+        return self._proc.pid if self._proc is not None else None
+
+    # ------------------------------------------------------------------------------- requests
+    @property
+    def _run_limit_s(self) -> float:
+        """How long one program run (or load) may take before the worker is killed."""
+        return self.config.time_budget_ms / 1000 + self.config.hard_timeout_s
+
+    def load(self, programs: dict[str, Program]) -> dict[str, ProgramError | None]:
+        """Load programs one at a time (a program that hangs at load is the one named); the error of each."""
+        out: dict[str, ProgramError | None] = {}
+        limit = self._run_limit_s
+        for k, p in programs.items():
+            try:
+                out[k] = self._request(("load", {k: p}), limit)[k]
+            except TimeoutError:
+                out[k] = ProgramError("timeout", "WorkerKilled", f"loading the program did not finish within "
+                                      f"{limit:g} s; the worker was restarted")
+            except SandboxError as exc:
+                out[k] = ProgramError("crash", "WorkerDied", str(exc))
+            if out[k] is None:
+                self.programs[k] = p
+        return out
+
+    def trial(self, program: Program, query: EOIQuery) -> ExecResult:
+        """A trial run in the worker; a worker that had to be killed or died gives an error result."""
+        limit = TRIAL_STEPS * self.config.time_budget_ms / 1000 + self.config.hard_timeout_s
+        try:
+            return self._request(("trial", program, query), limit)
+        except (TimeoutError, SandboxError) as exc:
+            return ExecResult(error=ProgramError("timeout" if isinstance(exc, TimeoutError) else "crash",
+                                                 type(exc).__name__, f"{exc}; the worker was restarted"))
+
+    def reset(self) -> None:
+        """Forget per-mission tool state in the worker, if one runs."""
+        if self._conn is not None:
+            self._request(("reset",), RESET_TIMEOUT_S)
+
+    def run_frame(self, frame: Frame, jobs: Sequence[tuple[str, EOIQuery]], same_frame: bool) -> list[ExecResult]:
+        """Stream the jobs' results back; a job whose worker had to be killed gets an error and the rest go on
+        in a new worker."""
+        results: list[ExecResult | None] = [None] * len(jobs)
+        start = 0
+        restarts_before = self.restarts
+        while start < len(jobs):
+            conn = self._ensure()
+            todo = list(jobs[start:])
+            fresh = not same_frame or not self._holds_frame or self.restarts != restarts_before
+            assert self._frames is not None
+            try:
+                conn.send(("frame", self._frames.write(frame) if fresh else None, todo))
+            except OSError:
+                self._lost()
+                continue  # a new worker gets the frame
+            self._holds_frame = True
+            limit = self._run_limit_s
+            done = False
+            while not done:
+                alive = conn.poll(limit)
+                try:
+                    kind, i, *rest = conn.recv() if alive else (None, None)
+                except EOFError:
+                    alive, kind = False, None
+                if kind == "result":
+                    results[start + i] = rest[0]
+                elif kind == "done":
+                    done = True
+                    start = len(jobs)
+                if not alive:
+                    k = next(j for j in range(start, len(jobs)) if results[j] is None)  # results come in order
+                    time.sleep(DEATH_CHECK_S)
+                    dead = not self._alive()
+                    self._lost()
+                    results[k] = ExecResult(error=ProgramError(
+                        "crash" if dead else "timeout", "WorkerKilled" if not dead else "WorkerDied",
+                        "the sandbox worker died during the program" if dead else
+                        f"the program did not return within {limit:g} s (stuck in a long operation); the worker "
+                        "was killed and restarted, and tool state such as tracks was lost"))
+                    start = k + 1
+                    done = True
+        return [r if r is not None else ExecResult(error=ProgramError("crash", "Lost", "no result")) for r in results]
