@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 import sqlite3
+import sys
 import threading
 import warnings
 from collections.abc import Iterator
@@ -13,10 +14,13 @@ from pathlib import Path
 
 import pytest
 
+import mission.descriptions
 from mission.descriptions import parse_description
 from reasoner import (PROGRAM_CONTRACT, EOIQuery, LLMError, Program, ProgramCache, PromptSet, Reasoner, Sandbox,
                       SandboxConfig, extract_code, synthesize, validate_program)
 from reasoner.cache import CacheWarning, cache_dir
+from reasoner.clients import LLMSettings, make_client
+from reasoner.llm import LLMRequest, Message
 from reasoner.scripted_client import ScriptedLLM
 from reasoner.openai_client import OpenAIClient, OpenAIConfig
 from reasoner.prompts import PROMPTS_DIR, PromptError
@@ -353,3 +357,32 @@ def test_cli_reason_bad_description_is_one_line(capsys) -> None:
     assert err.startswith("neusis: error:") and "names no colour" in err and err.count("\n") == 1
 
 
+
+
+# -------------------------------------------------------------------------------------- mock LLM
+
+def test_mock_llm_answers_from_the_requests_description_not_the_prompt(tmp_path: Path, sandbox: Sandbox) -> None:
+    shutil.copytree(PROMPTS_DIR, tmp_path / "p", ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    user = tmp_path / "p" / "program_user.txt"
+    user.write_text(user.read_text().replace("Write the program for this description:", "The description is"))
+    mock = make_client(LLMSettings(kind="mock"), TOOLS)
+    rec = reasoner(sandbox, mock, prompts=PromptSet.load(tmp_path / "p")).program_for("a red SUV")
+    assert rec.source == "llm" and rec.model == "mock" and len(rec.attempts) == 1
+    assert rec.program.code == synthesize(rec.description, TOOLS).code
+    with pytest.raises(LLMError, match="no EOI description"):
+        mock.complete(LLMRequest([Message("user", 'Write the program for this description: "a red car"')]))
+
+
+def test_a_parsed_description_is_not_parsed_again(monkeypatch: pytest.MonkeyPatch, sandbox: Sandbox) -> None:
+    d = parse_description("a red SUV")
+    mock = make_client(LLMSettings(kind="mock"), TOOLS)
+
+    def parse_again(text: str) -> None:
+        raise AssertionError(f"{text!r} was parsed again")
+
+    monkeypatch.setattr(mission.descriptions, "parse_description", parse_again)
+    for name, module in list(sys.modules.items()):
+        if name.split(".")[0] == "reasoner" and hasattr(module, "parse_description"):
+            monkeypatch.setattr(module, "parse_description", parse_again)
+    rec = reasoner(sandbox, mock).program_for(d)
+    assert rec.source == "llm" and rec.description is d

@@ -1,0 +1,112 @@
+"""The in-process sandbox: it leaves the caller's SIGALRM handler alone, and its trial doubles follow the tool API."""
+
+from __future__ import annotations
+
+import signal
+from collections.abc import Iterator
+
+import pytest
+
+from mission.descriptions import parse_description
+from mission.frame import Frame
+from reasoner import EOIQuery, Program, Sandbox, SandboxConfig
+from reasoner.doubles import contract_doubles
+from tools.registry import Registry, ToolSpec
+from tools.types import Detection
+
+REGISTRY = Registry.discover()
+TOOLS = sorted(REGISTRY.tools)
+QUERY = EOIQuery.from_description("e", parse_description("a red SUV"))
+SPIN = "def find_eoi(frame, query):\n    while True:\n        pass\n"
+D = "Detection((0.0, 0.0, 10.0, 10.0), 0.5, 'car')"
+
+
+def program(*lines: str) -> Program:
+    return Program("def find_eoi(frame, query):\n" + "".join(f"    {line}\n" for line in lines) + "    return []\n")
+
+
+@pytest.fixture()
+def own_alarm() -> Iterator[object]:
+    """A SIGALRM handler of the caller's, installed for the test and replaced by the original after it."""
+
+    def handler(signum: int, frame: object) -> None:
+        pass
+
+    original = signal.signal(signal.SIGALRM, handler)
+    yield handler
+    signal.signal(signal.SIGALRM, original)
+
+
+@pytest.fixture(scope="module")
+def sandbox() -> Iterator[Sandbox]:
+    with Sandbox(config=SandboxConfig(isolation="none", time_budget_ms=300)) as sb:
+        yield sb
+
+
+# ------------------------------------------------------------------------------------ signals
+
+def test_an_in_process_sandbox_leaves_the_callers_alarm_handler_in_place(own_alarm, real_frame) -> None:
+    sb = Sandbox(config=SandboxConfig(isolation="none", time_budget_ms=300))
+    assert signal.getsignal(signal.SIGALRM) is own_alarm
+    assert sb.load({"good": program("x = len(query.colors)"), "spin": Program(SPIN)}) == {"good": None, "spin": None}
+    assert signal.getsignal(signal.SIGALRM) is own_alarm
+    ok, spun = sb.run_frame(real_frame, [("good", QUERY), ("spin", QUERY)])
+    assert ok.ok and spun.error is not None and spun.error.kind == "timeout"  # the budget still holds
+    assert signal.getsignal(signal.SIGALRM) is own_alarm
+    assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+    assert sb.trial(Program(SPIN), QUERY).error.kind == "timeout"
+    assert signal.getsignal(signal.SIGALRM) is own_alarm
+    sb.close()
+    assert signal.getsignal(signal.SIGALRM) is own_alarm
+
+
+# ------------------------------------------------------------------------------------ doubles
+
+def test_every_api_tool_with_a_backend_has_a_double() -> None:
+    needing = {name for name, spec in REGISTRY.tools.items() if not spec.implemented}
+    assert needing and set(contract_doubles(REGISTRY.tools)) == needing
+
+
+@pytest.mark.parametrize("call, message", [
+    ("find(frame, 3)", "find: 'object_name' must be str, got int"),
+    ("find('frame', 'car')", "find: 'frame' must be Frame, got str"),
+    ("find(frame)", "missing a required argument: 'object_name'"),
+    ("find(frame, 'car', 'extra')", "too many positional arguments"),
+    ("segment(frame, 'car')", "segment: 'detection' must be Detection, got str"),
+    (f"classify_object_types(frame, {D}, 'suv')", "'types' must be list[str], got str"),
+    (f"classify_object_attributes(frame, {D}, [1])", "'attributes' must be list[str], got list"),
+    (f"classify_object_attributes(frame, {D}, [])", "needs a non-empty list of labels"),
+    ("track(frame, [1, 2])", "track: 'detections' must be list[Detection], got list"),
+    ("project_to_3d(frame, 'car')", "'target' must be Mask | Detection, got str"),
+    (f"project_to_3d(frame, {D}, 2)", "'method' must be str | None, got int"),
+    (f"project_to_3d(frame, {D}, 'nearest')", "unknown method 'nearest'"),
+])
+def test_the_trial_doubles_check_arguments_against_the_tool_signatures(sandbox: Sandbox, call: str, message: str) -> None:
+    error = sandbox.trial(program(f"x = {call}"), QUERY).error
+    assert error is not None and error.kind == "tool" and message in error.message, error
+
+
+def test_well_typed_calls_get_plausible_values(sandbox: Sandbox) -> None:
+    code = program("ds = find(frame, query.object_name)",
+                   "assert len(ds) == 2 and all(isinstance(d, Detection) for d in ds)",
+                   "m = segment(frame, ds[0])",
+                   "labels = classify_object_attributes(frame, ds[0], ('red', 'blue'))",
+                   "assert labels['red'] == 0.5",
+                   "ts = track(frame, tuple(ds))",
+                   "assert [t.id for t in ts] == [1, 2] and ts[0].detection == ds[0]",
+                   "p = project_to_3d(frame, m, 'bbox_center')",
+                   "assert isinstance(p, Point3D) and p.method == 'bbox_center'",
+                   "assert project_to_3d(frame, ds[1]).method == 'pointcloud'")
+    result = sandbox.trial(code, QUERY)
+    assert result.ok, result.error
+
+
+def test_a_double_follows_its_tools_signature() -> None:
+    def find(frame: Frame, object_name: str, limit: int = 5) -> list[Detection]:
+        """A find with one more parameter."""
+
+    [double] = contract_doubles({"find": ToolSpec("find", find, "neural", False)}).values()
+    with pytest.raises(TypeError, match="'limit' must be int, got str"):
+        double(object.__new__(Frame), "car", "five")
+    with pytest.raises(TypeError, match="unexpected keyword argument 'top'"):
+        double(object.__new__(Frame), "car", top=1)
