@@ -16,7 +16,7 @@ class SandboxConfig(BaseModel):
     time_budget_ms: float = Field(1000.0, gt=0, description="per program and frame, tool time included")
     memory_budget_mb: float = Field(1024.0, gt=0, description="growth of the worker's address space allowed")
     hard_timeout_s: float = Field(5.0, gt=0, description="grace after the budgets before the worker is killed")
-    max_print_lines: int = Field(50, ge=0)
+    max_print_lines: int = Field(50, ge=0, description="captured print lines kept per run")
     max_candidates: int = Field(500, ge=1, description="a program returning more is an error")
     trace: bool = Field(False, description="record every tool call and its result in ExecResult.calls (debugging)")
 
@@ -35,6 +35,9 @@ MESSAGE_REPR_LIMITS = {"maxstring": 300, "maxother": 200, "maxlist": 6, "maxtupl
 TRIAL_STEPS = 2
 
 # -------------------------------------------------------------------------------- the worker
+
+#: The environment variable that carries the socket's authentication key (hex) to a new worker.
+KEY_ENV = "NEUSIS_SANDBOX_KEY"
 
 #: Size (width, height) of the synthetic frame the worker warms its tools up on before capping its memory.
 WARM_UP_FRAME = (320, 240)

@@ -22,10 +22,8 @@ from mission.frame import Frame
 from .executor import ExecResult, error_message
 from .framebuffer import FrameReader
 from .program import ProgramError
+from .sandbox_config import KEY_ENV
 from .sandbox_tools import build_executor
-
-#: The environment variable that carries the socket's authentication key (hex) to the worker.
-KEY_ENV = "NEUSIS_SANDBOX_KEY"
 
 
 def _vm_size_bytes() -> int:

@@ -21,12 +21,14 @@ from typing import Any
 from mission.frame import Frame
 from tools.toolkit import ToolConfig, ToolResources
 
-from . import worker
 from .executor import ExecResult
 from .framebuffer import FrameWriter
 from .program import EOIQuery, Program, ProgramError
-from .sandbox_config import (DEATH_CHECK_S, KILL_WAIT_S, RELOAD_TIMEOUT_S, RESET_TIMEOUT_S, STOP_GRACE_S, TRIAL_STEPS,
-                             WORKER_START_TIMEOUT_S, SandboxConfig)
+from .sandbox_config import (DEATH_CHECK_S, KEY_ENV, KILL_WAIT_S, RELOAD_TIMEOUT_S, RESET_TIMEOUT_S, STOP_GRACE_S,
+                             TRIAL_STEPS, WORKER_START_TIMEOUT_S, SandboxConfig)
+
+#: The worker's module, run as `python -m` (not imported here: runpy would then execute it twice).
+WORKER_MODULE = f"{__package__}.worker"
 
 
 class SandboxError(RuntimeError):
@@ -56,8 +58,8 @@ class WorkerProcess:
                 # the worker imports what this process can (plugin tool modules included)
                 path = os.pathsep.join(p for p in sys.path if p)
                 env = {"OMP_WAIT_POLICY": "PASSIVE",  # idle OpenMP threads must not spin on cores the parent needs
-                       **os.environ, worker.KEY_ENV: key.hex(), "PYTHONPATH": path}
-                self._proc = subprocess.Popen([sys.executable, "-m", worker.__name__, address], env=env,
+                       **os.environ, KEY_ENV: key.hex(), "PYTHONPATH": path}
+                self._proc = subprocess.Popen([sys.executable, "-m", WORKER_MODULE, address], env=env,
                                               stdin=subprocess.DEVNULL)
                 listener._listener._socket.settimeout(WORKER_START_TIMEOUT_S)  # type: ignore[attr-defined]
                 try:

@@ -110,3 +110,11 @@ def test_a_double_follows_its_tools_signature() -> None:
         double(object.__new__(Frame), "car", "five")
     with pytest.raises(TypeError, match="unexpected keyword argument 'top'"):
         double(object.__new__(Frame), "car", top=1)
+
+
+# ------------------------------------------------------------------------------------- worker
+
+def test_the_worker_module_starts_cleanly_as_its_own_entry_point(capfd) -> None:
+    with Sandbox(config=SandboxConfig()) as sb:
+        assert sb.load({"p": program()}) == {"p": None} and sb.worker_pid is not None
+    assert "Warning" not in capfd.readouterr().err  # e.g. runpy's "found in sys.modules ... prior to execution"
