@@ -13,6 +13,7 @@ import inspect
 import pkgutil
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -55,17 +56,20 @@ def plugin(kind: str, name: str) -> Callable[[F], F]:
     return mark
 
 
-def _modules(names: Iterable[str]) -> list[Any]:
+def import_modules(names: Iterable[str], what: str = "plugin",
+                   error: type[Exception] = PluginError) -> list[ModuleType]:
+    """The named modules and, for packages, every submodule (depth first, by name); a module that cannot
+    be imported raises `error` naming it (as a `what` module)."""
     out = []
     for name in names:
         try:
             mod = importlib.import_module(name)
         except ImportError as exc:
-            raise PluginError(f"cannot import plugin module '{name}': {exc}") from exc
+            raise error(f"cannot import {what} module '{name}': {exc}") from exc
         out.append(mod)
         if hasattr(mod, "__path__"):
             for info in sorted(pkgutil.iter_modules(mod.__path__), key=lambda i: i.name):
-                out += _modules([f"{name}.{info.name}"])
+                out += import_modules([f"{name}.{info.name}"], what, error)
     return out
 
 
@@ -80,7 +84,7 @@ class Plugins:
     def discover(cls, kind: str, modules: Iterable[str]) -> "Plugins":
         """Scan modules (and the submodules of packages) for factories marked with this kind."""
         specs: dict[str, PluginSpec] = {}
-        for mod in _modules(dict.fromkeys(modules)):
+        for mod in import_modules(dict.fromkeys(modules)):
             for value in vars(mod).values():
                 marks = getattr(value, _MARK, None)
                 if not isinstance(marks, dict) or kind not in marks:

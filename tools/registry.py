@@ -8,15 +8,15 @@ and a plugin module is just another module name.
 from __future__ import annotations
 
 import hashlib
-import importlib
 import inspect
-import pkgutil
 import textwrap
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any, TypeVar, get_type_hints
 
 from pydantic import BaseModel
+
+from mission.plugins import import_modules
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -121,17 +121,7 @@ def backend(tool_name: str, name: str, options: type[BaseModel] | None = None) -
 
 
 def _modules(names: Iterable[str]) -> list[Any]:
-    out = []
-    for name in names:
-        try:
-            mod = importlib.import_module(name)
-        except ImportError as exc:
-            raise RegistryError(f"cannot import tool module '{name}': {exc}") from exc
-        out.append(mod)
-        if hasattr(mod, "__path__"):
-            for info in sorted(pkgutil.iter_modules(mod.__path__), key=lambda i: i.name):
-                out += _modules([f"{name}.{info.name}"])
-    return out
+    return import_modules(names, "tool", RegistryError)
 
 
 @dataclass(frozen=True)
