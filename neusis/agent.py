@@ -12,6 +12,7 @@ import dataclasses
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from grid import Grid
 from mission.descriptions import Description, parse_description
@@ -65,8 +66,6 @@ def tool_resources(config: RunConfig, env: Environment) -> ToolResources:
     """What the configuration's backends need: ground truth for the oracle, the checkpoint folder for foundation."""
     res = truth_resources(env) if config.perception == "oracle" else ToolResources()
     if config.checkpoint_dir is not None:
-        from pathlib import Path
-
         res = dataclasses.replace(res, checkpoint_dir=Path(config.checkpoint_dir))
     return res
 
@@ -100,8 +99,7 @@ def make_world_model(config: RunConfig, scenario: Scenario, env: Environment,
 
 def make_navigator(config: RunConfig, scenario: Scenario) -> Navigator:
     """A visibility-graph navigator around the mission's KOZs, inflated by the configured margin."""
-    return Navigator([k.polygon for k in scenario.mission.kozs], margin_m=config.koz_margin_m,
-                     koz_ids=[k.id for k in scenario.mission.kozs])
+    return Navigator.for_mission(scenario.mission, margin_m=config.koz_margin_m)
 
 
 def make_planner(config: RunConfig, scenario: Scenario, env: Environment, navigator: Navigator,

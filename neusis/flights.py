@@ -33,7 +33,7 @@ KOZ_MARGIN_M = 5.0
 def flight_path(scenario: Scenario, spacing_m: float = LANE_SPACING_M) -> np.ndarray:
     """Waypoints (N x 2): the start, then every AOI in order, swept by a lawnmower, joined around the KOZs."""
     m = scenario.mission
-    nav = Navigator([k.polygon for k in m.kozs], margin_m=KOZ_MARGIN_M, koz_ids=[k.id for k in m.kozs])
+    nav = Navigator.for_mission(m, margin_m=KOZ_MARGIN_M)
     planner = StagedPlanner(ListedOrder(m), BoustrophedonCoverage(m, nav, spacing_m), nav)
     start = (float(m.start.x), float(m.start.y))
     plan = planner.plan(prior_state(m, nav, start, SPEED_MPS, scenario.world.size_m / 2))

@@ -150,34 +150,39 @@ class MissionLoop:
     def _stop_reason(self) -> str | None:
         return self._should_stop() if self._should_stop is not None else None
 
-    def _state(self, agent: Agent, scenario: Scenario, position: tuple[float, float], trigger: str) -> PlanningState:
+    def _state(self, agent: Agent, scenario: Scenario, position: tuple[float, float], trigger: str,
+               beliefs: AOIBeliefs | None = None) -> PlanningState:
         wm = agent.world_model
         t = self._time()
-        beliefs = wm.belief_map()
+        beliefs = beliefs if beliefs is not None else wm.belief_map()
         self._last_beliefs = beliefs
         return PlanningState(t, float(scenario.mission.time_limit_s) - t, position, self.settings.speed_mps,
                              scenario.mission, beliefs, wm.coverage.snapshot(), tuple(wm.online), agent.navigator,
                              trigger)
 
-    def _plan(self, agent: Agent, scenario: Scenario, position: tuple[float, float], trigger: str) -> Plan:
-        plan = agent.planner.plan(self._state(agent, scenario, position, trigger))
+    def _plan(self, agent: Agent, scenario: Scenario, position: tuple[float, float], trigger: str,
+              beliefs: AOIBeliefs | None = None) -> Plan:
+        plan = agent.planner.plan(self._state(agent, scenario, position, trigger, beliefs))
         if plan.waypoints:
             self.env.command(FlyPath(waypoints=tuple(plan.waypoints), speed_mps=self.settings.speed_mps))
         else:
             self.env.command(Hover())
         return plan
 
-    def _trigger(self, agent: Agent, step: StepResult, reports: Sequence[Report]) -> str | None:
-        """The first trigger, of those the planner asks for, that fires now."""
+    def _trigger(self, agent: Agent, step: StepResult,
+                 reports: Sequence[Report]) -> tuple[str | None, AOIBeliefs | None]:
+        """The first trigger, of those the planner asks for, that fires now (and the belief map, when it
+        was computed to decide)."""
         want = agent.planner.triggers
         if want.plan_done and step.idle:
-            return PLAN_DONE
+            return PLAN_DONE, None
         if want.eoi_reported and reports:
-            return EOI_REPORTED
-        if want.belief_change is not None and \
-                agent.world_model.belief_map().max_change(self._last_beliefs) > want.belief_change:
-            return BELIEF_CHANGED
-        return None
+            return EOI_REPORTED, None
+        if want.belief_change is not None:
+            beliefs = agent.world_model.belief_map()
+            if beliefs.max_change(self._last_beliefs) > want.belief_change:
+                return BELIEF_CHANGED, beliefs
+        return None, None
 
     # --------------------------------------------------------------------------------------- run
     def _begin(self, scenario: Scenario) -> tuple[Agent, RunStart]:
@@ -232,10 +237,10 @@ class MissionLoop:
                 if self.settings.stop_when_all_reported and {r.eoi_id for r in agent.world_model.online} >= every:
                     status = "all_reported"
                     break
-                trigger = self._trigger(agent, tick.step, tick.reports)
+                trigger, beliefs = self._trigger(agent, tick.step, tick.reports)
                 if trigger is not None:
                     t0 = time.perf_counter()
-                    plan = self._plan(agent, scenario, (tick.step.pose.x, tick.step.pose.y), trigger)
+                    plan = self._plan(agent, scenario, (tick.step.pose.x, tick.step.pose.y), trigger, beliefs)
                     planned = Planned(self.env.time_s, plan, trigger, time.perf_counter() - t0)
                     for o in self.observers:
                         o.on_plan(planned)

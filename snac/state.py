@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 
 from mission.schema import Mission
-from worldmodel.belief import AOIBeliefs, CoverageMap
+from worldmodel.belief import AOIBeliefs, CoverageMap, aoi_posterior
 from worldmodel.reports import Report
 
 from .navigation import Navigator
@@ -62,12 +62,7 @@ class PlanningState:
 def prior_state(mission: Mission, navigator: Navigator, position: tuple[float, float], speed_mps: float = 10.0,
                 half_size_m: float = 250.0, t: float = 0.0) -> PlanningState:
     """A planning state before any evidence: beliefs are the mission's priors, nothing covered, no reports."""
-    beliefs: dict[str, dict[str, float]] = {}
-    for e in mission.eois:
-        prior = {a.id: float(a.priors.get(e.id, 0.0)) for a in mission.aois}
-        z = max(sum(prior.values()), 1.0)  # the rest of the mass is "elsewhere"
-        beliefs[e.id] = {a: p / z for a, p in prior.items()}
-    coverage = CoverageMap(half_size_m).snapshot()
+    covered = {a.id: 0.0 for a in mission.aois}
+    beliefs = AOIBeliefs(t, aoi_posterior(mission.aois, covered, {}), covered)
     return PlanningState(t, float(mission.time_limit_s) - t, (float(position[0]), float(position[1])), speed_mps,
-                         mission, AOIBeliefs(t, beliefs, {a.id: 0.0 for a in mission.aois}), coverage, (),
-                         navigator)
+                         mission, beliefs, CoverageMap(half_size_m).snapshot(), (), navigator)

@@ -23,7 +23,7 @@ from neusis.run_config import PRESETS, ConfigError, RunConfig, load_config
 from neusis.runner import MissionRunner
 from sim import (BuiltinSimulator, CameraSpec, CameraViews, Command, Environment, EnvironmentSettings, GroundTruth,
                  SimConfig, StepResult, environment)
-from snac import (EOI_REPORTED, PLAN_DONE, START, AOIVisit, BoustrophedonCoverage, PlannerContext, PlanningState,
+from snac import (BELIEF_CHANGED, EOI_REPORTED, PLAN_DONE, START, AOIVisit, BoustrophedonCoverage, PlannerContext, PlanningState,
                   ReplanTriggers, StagedPlanner, planner, truncate)
 from worldmodel import AOIBeliefs
 
@@ -85,6 +85,13 @@ def most_likely_first(context: PlannerContext) -> StagedPlanner:
     """AOIs by belief mass, boustrophedon sweeps, replanning after every report (tests)."""
     return StagedPlanner(MostLikelyFirst(), BoustrophedonCoverage(context.mission, context.navigator, context.swath_m),
                          context.navigator, ReplanTriggers(plan_done=True, eoi_reported=True))
+
+
+@planner("test-belief-driven")
+def belief_driven(context: PlannerContext) -> StagedPlanner:
+    """AOIs by belief mass, a new plan only when a belief moved by more than 0.05 (tests)."""
+    return StagedPlanner(MostLikelyFirst(), BoustrophedonCoverage(context.mission, context.navigator, context.swath_m),
+                         context.navigator, ReplanTriggers(plan_done=False, belief_change=0.05))
 
 
 class TickCounter(LoopObserver):
@@ -170,6 +177,15 @@ def test_a_planner_and_an_observer_registered_in_a_test_file(tmp_path: Path) -> 
     assert triggers <= {PLAN_DONE, EOI_REPORTED}
     assert reports and EOI_REPORTED in triggers
     assert {r["t"] for r in reports} <= {p["t"] for p in plans}  # every report tick made a new plan at once
+
+
+def test_a_planner_replans_when_the_belief_map_moves(tmp_path: Path) -> None:
+    config = RunConfig(planner="test-belief-driven", plugins=[HERE], stop_when_all_reported=False)
+    metrics = MissionRunner(_scenario(30.0), config, tmp_path, cache_dir=str(tmp_path / "c")).run()
+    assert metrics["status"] == "time_limit", metrics["error"]
+    plans = [e for e in _events(tmp_path) if e["event"] == "plan"]
+    assert plans[0]["trigger"] == START and len(plans) > 1
+    assert {p["trigger"] for p in plans[1:]} == {BELIEF_CHANGED}  # the camera's coverage lowers the beliefs
 
 
 def test_an_unknown_planner_names_the_field_and_the_planners(tmp_path: Path, capsys) -> None:

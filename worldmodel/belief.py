@@ -12,9 +12,10 @@ so a covered AOI without a match loses belief, and one with a good match gains i
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Protocol
 
 import numpy as np
 from shapely import contains_xy
@@ -103,24 +104,37 @@ class BeliefMap:
 
     def snapshot(self, t: float, best_match: Mapping[str, Mapping[str, float]]) -> "AOIBeliefs":
         """The belief map at time t as a typed, immutable value (what the planner reads)."""
-        return AOIBeliefs(t, self.beliefs(best_match), self.covered_fraction())
+        f = self.covered_fraction()
+        return AOIBeliefs(t, aoi_posterior(self.world.aois, f, best_match, self.p_detect, self.false_match), f)
 
     def beliefs(self, best_match: Mapping[str, Mapping[str, float]]) -> dict[str, dict[str, float]]:
         """eoi -> aoi -> P(EOI in AOI); `best_match[eoi][aoi]` is M_a (missing: 0)."""
-        f = self.covered_fraction()
-        eois = sorted({e for a in self.world.aois for e in a.priors})
-        out: dict[str, dict[str, float]] = {}
-        for e in eois:
-            prior = {a.id: a.priors.get(e, 0.0) for a in self.world.aois}
-            rest = max(0.0, 1.0 - sum(prior.values()))
-            weights = {}
-            for a in self.world.aois:
-                m = float(best_match.get(e, {}).get(a.id, 0.0))
-                lik = (1 - self.p_detect * f[a.id]) * (1 - m) + (self.p_detect / self.false_match) * m
-                weights[a.id] = prior[a.id] * lik
-            z = sum(weights.values()) + rest
-            out[e] = {a: (w / z if z > 0 else 0.0) for a, w in weights.items()}
-        return out
+        return aoi_posterior(self.world.aois, self.covered_fraction(), best_match, self.p_detect, self.false_match)
+
+
+class _AOIPriors(Protocol):
+    id: str
+    priors: Mapping[str, float]
+
+
+def aoi_posterior(aois: Sequence[_AOIPriors], covered: Mapping[str, float],
+                  best_match: Mapping[str, Mapping[str, float]], p_detect: float = 0.8,
+                  false_match: float = 0.05) -> dict[str, dict[str, float]]:
+    """eoi -> aoi -> P(EOI in AOI) from the AOIs' priors, their covered fractions f_a and the best matches M_a
+    (the equations of the module docstring; with nothing covered and no match, the priors)."""
+    eois = sorted({e for a in aois for e in a.priors})
+    out: dict[str, dict[str, float]] = {}
+    for e in eois:
+        prior = {a.id: a.priors.get(e, 0.0) for a in aois}
+        rest = max(0.0, 1.0 - sum(prior.values()))
+        weights = {}
+        for a in aois:
+            m = float(best_match.get(e, {}).get(a.id, 0.0))
+            lik = (1 - p_detect * covered[a.id]) * (1 - m) + (p_detect / false_match) * m
+            weights[a.id] = prior[a.id] * lik
+        z = sum(weights.values()) + rest
+        out[e] = {a: (w / z if z > 0 else 0.0) for a, w in weights.items()}
+    return out
 
 
 @dataclass(frozen=True)
