@@ -20,7 +20,7 @@ from mission.schema import Scenario
 from reasoner import ProgramCache, Reasoner, Sandbox
 from reasoner.clients import make_client
 from sim import Environment, EnvironmentSettings, GroundTruth, environments
-from snac import Navigator, Planner, PlannerContext, planners, swath_width
+from snac import Footprint, Navigator, Planner, PlannerContext, planners, swath_width
 from tools import Registry, ToolResources
 from tools.toolkit import ObjectInfo
 from worldmodel import WorldKnowledge, WorldModel
@@ -39,6 +39,8 @@ class Agent:
     descriptions: Mapping[str, Description]
     setup_s: dict[str, float] = field(default_factory=dict)
     """Wall time spent building parts, by timing component (e.g. "planning": the navigator's graph)."""
+    footprint: Footprint | None = None
+    """The ground the camera sees well (the coverage map's limits): planning and the oracle bound."""
 
     def close(self) -> None:
         """Stop the sandbox worker."""
@@ -102,12 +104,20 @@ def make_navigator(config: RunConfig, scenario: Scenario) -> Navigator:
     return Navigator.for_mission(scenario.mission, margin_m=config.koz_margin_m)
 
 
+def make_footprint(config: RunConfig, scenario: Scenario, env: Environment) -> Footprint:
+    """The environment's camera at the mission altitude, limited to what the world model counts as seen."""
+    cam, k, wm = env.camera, env.camera.intrinsics, config.worldmodel
+    return Footprint.of_camera(scenario.mission.altitude_m, k.width, k.height, k.fx, k.fy, cam.pitch_deg,
+                               wm.seen_range_m, wm.seen_ground_m)
+
+
 def make_planner(config: RunConfig, scenario: Scenario, env: Environment, navigator: Navigator,
                  extra_modules: Sequence[str] = ()) -> Planner:
     """The registered planner `config.planner`, built for this mission and the environment's camera."""
     cam = env.camera
     swath = swath_width(scenario.mission.altitude_m, cam.hfov_deg, cam.pitch_deg, config.swath_overlap)
-    context = PlannerContext(scenario.mission, navigator, swath, config.seed, dict(config.planner_options))
+    context = PlannerContext(scenario.mission, navigator, swath, config.seed, dict(config.planner_options),
+                             make_footprint(config, scenario, env))
     return planners([*config.plugins, *extra_modules]).create(config.planner, context)
 
 
@@ -121,7 +131,8 @@ def assemble_agent(config: RunConfig, scenario: Scenario, env: Environment, cach
         t0 = time.perf_counter()
         navigator = make_navigator(config, scenario)
         planner = make_planner(config, scenario, env, navigator, extra_modules)
-        return Agent(grid, wm, planner, navigator, descriptions, {"planning": time.perf_counter() - t0})
+        return Agent(grid, wm, planner, navigator, descriptions, {"planning": time.perf_counter() - t0},
+                     make_footprint(config, scenario, env))
     except BaseException:
         grid.close()
         raise

@@ -7,7 +7,6 @@ import csv
 import io
 import json
 import math
-import statistics
 import subprocess
 import sys
 import time
@@ -19,6 +18,7 @@ from typing import Any
 from mission import EVALUATION_SEEDS, GeneratorRequest, ScenarioError, atomic_write_text, generate_scenario, load_scenario
 
 from .arguments import TIMES_OF_DAY, WEATHERS, parse_seeds
+from .bench_stats import bound_table, mean_ci, paired_table
 from .reason_cli import add_llm_options, llm_settings
 from .run_config import PRESETS, ConfigError, RunConfig, load_config
 
@@ -101,27 +101,6 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------------- bench
-
-def _t95(n: int) -> float:
-    """Two-sided 95 % Student t quantile for n - 1 degrees of freedom."""
-    table = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26, 10: 2.23, 12: 2.18,
-             15: 2.13, 20: 2.09, 25: 2.06, 30: 2.04, 40: 2.02, 60: 2.00, 120: 1.98}
-    df = n - 1
-    if df < 1:
-        return float("nan")
-    below = max(k for k in table if k <= df)  # the nearest smaller df: a (slightly) wider, never narrower, interval
-    return table[below] if df <= 120 else 1.96
-
-
-def mean_ci(values: Sequence[float]) -> tuple[float, float, int]:
-    """Mean, 95 % half-width (t), count of the non-missing values."""
-    v = [x for x in values if x is not None and not (isinstance(x, float) and math.isnan(x))]
-    if not v:
-        return float("nan"), float("nan"), 0
-    m = statistics.fmean(v)
-    h = _t95(len(v)) * statistics.stdev(v) / math.sqrt(len(v)) if len(v) > 1 else float("nan")
-    return m, h, len(v)
-
 
 COLUMNS = [("F1 offline", lambda m: 100 * m["offline"]["f1"]), ("F1 online", lambda m: 100 * m["online"]["f1"]),
            ("success", lambda m: 100 * m["success_rate"])] + [
@@ -253,4 +232,6 @@ def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path
         lines.append(f"| {c} | {len(good)}{f' (+{failed} failed)' if failed else ''} | " + " | ".join(cells) + " |")
     lines.append("")
     lines.append("Mean ± 95 % interval (t) over runs; search times over the runs that found that many EOIs (n).")
+    done = [r for r in results if r.get("status") in COMPLETE and r.get("scored", True)]
+    lines += ["", *bound_table(done, configs), "", *paired_table(done, configs)]
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")

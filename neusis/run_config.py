@@ -57,7 +57,7 @@ class RunConfig(BaseModel):
     tracking: bool = True
     tools: ToolConfig = Field(default_factory=ToolConfig, description="backends, options and tool modules laid over "
                                                                       "the perception's choice (your own tools)")
-    planner: str = Field("lawnmower", description="a registered planner (snac.planners(); `plugins` may add more)")
+    planner: str = Field("snac", description="a registered planner (snac.planners(); `plugins` may add more)")
     planner_options: dict[str, Any] = Field(default_factory=dict, description="passed to the planner's factory")
     environment: str = Field("builtin", description="a registered environment (the built-in simulator)")
     observers: list[str] = Field(default_factory=list, description="extra registered loop observers, by name")
@@ -102,6 +102,15 @@ class RunConfig(BaseModel):
                                      f"{', '.join(table.names) or 'none'}")
         return self
 
+    @model_validator(mode="after")
+    def _oracle_sees_its_radius(self) -> "RunConfig":
+        """With oracle perception the camera sees well (coverage map, planner footprint) only what the oracle
+        reports: ground within `oracle_radius_m`, unless `worldmodel.seen_ground_m` says otherwise."""
+        if self.perception == "oracle" and self.worldmodel.seen_ground_m is None:
+            object.__setattr__(self, "worldmodel", self.worldmodel.model_copy(
+                update={"seen_ground_m": self.oracle_radius_m}))
+        return self
+
     def tool_config(self) -> ToolConfig:
         """The tool backends this configuration picks."""
         b = dict(_PERCEPTION[self.perception])
@@ -124,9 +133,10 @@ def _preset(name: str, description: str, mode: str | None = None, **fields: obje
 #: `neusis worldmodel eval` and the benchmarks all take their names from here.
 PRESETS: dict[str, RunConfig] = {c.name: c for c in (
     _preset("neusis", "the full system: CarNet perception, point-cloud projection, OC-SORT, Bayesian world "
-            "model (planner: the lawnmower until SNaC lands)"),
+            "model, SNaC planner"),
     _preset("baseline", "the paper's first row: lawnmower planner, weak perception, bbox-centre projection, no "
-            "tracking, no world model", "none", perception="weak", projection="bbox_center", tracking=False),
+            "tracking, no world model", "none", perception="weak", projection="bbox_center", tracking=False,
+            planner="lawnmower"),
     _preset("default-nowm", "CarNet perception, point cloud, tracking, no world model", "none"),
     _preset("default-bbox", "CarNet perception with bbox-centre projection, Bayesian world model",
             projection="bbox_center"),
@@ -134,8 +144,15 @@ PRESETS: dict[str, RunConfig] = {c.name: c for c in (
     _preset("weak-wm", "weak perception, point cloud, tracking, Bayesian world model", perception="weak"),
     _preset("reasoning-only", "CarNet perception, world reasoning only (no accumulation)", "reasoning"),
     _preset("naive", "CarNet perception, naive accumulation", "naive"),
-    _preset("oracle", "ground-truth perception (cars within 25 m), Bayesian world model: for planner studies",
-            perception="oracle"),
+    _preset("oracle", "ground-truth perception (cars within 25 m on the ground), Bayesian world model, SNaC: "
+            "Table IV's last row", perception="oracle"),
+    *(_preset(f"{base}-{row}", f"{what} with the {planner} planner: Table IV's {label} row", perception=perception,
+              planner=planner)
+      for base, perception, what in (("oracle", "oracle", "ground-truth perception"),
+                                     ("neusis", "default", "the full system"))
+      for row, planner, label in (("lawnmower", "lawnmower", "baseline"),
+                                  ("selection", "belief-greedy", "'+ AOI selection'"),
+                                  ("optimised", "optimised-lawnmower", "'+ optimisation'"))),
     _preset("foundation", "foundation models from checkpoint_dir (OWL-ViT find, SAM masks, zero-shot CLIP colour "
             "and type), point cloud, OC-SORT, Bayesian world model", perception="foundation"),
 )}

@@ -162,14 +162,27 @@ class BoustrophedonCoverage:
         keep_out = navigator.inflated.buffer(_CLEARANCE_M, join_style="mitre") if not navigator.inflated.is_empty \
             else Polygon()
         self._regions: dict[str, tuple[BaseGeometry, float]] = {}
+        self._lengths: dict[str, float] = {}
         for aoi in mission.aois:
             poly = Polygon(aoi.polygon)
             self._regions[aoi.id] = (poly.difference(keep_out), lane_angle(poly))
 
-    def sweep(self, aoi_id: str, start: Point2) -> list[Point2]:
-        """The lawnmower path over the AOI's free part, entered at the cell end nearest `start`."""
+    def sweep(self, aoi_id: str, start: Point2, state: PlanningState | None = None) -> list[Point2]:
+        """The lawnmower path over the AOI's free part, entered at the cell end nearest `start` (blind to
+        what is already seen)."""
         region, angle = self._regions[aoi_id]
         return boustrophedon(region, self.swath_m, angle_rad=angle, start=start)
+
+    def revisit_factor(self, aoi_id: str) -> float:
+        """Always 1: the lawnmower does not discount ground swept before."""
+        return 1.0
+
+    def sweep_time_s(self, aoi_id: str, state: PlanningState) -> float:
+        """Seconds to fly the AOI's whole lawnmower path (computed once per AOI)."""
+        if aoi_id not in self._lengths:
+            region, angle = self._regions[aoi_id]
+            self._lengths[aoi_id] = Navigator.length(boustrophedon(region, self.swath_m, angle_rad=angle))
+        return self._lengths[aoi_id] / state.speed_mps
 
 
 class LawnmowerPlanner(StagedPlanner):

@@ -13,6 +13,7 @@ from typing import Any, TypeVar
 from mission.plugins import Plugins, plugin
 from mission.schema import Mission
 
+from .footprint import Footprint
 from .navigation import Navigator
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -23,14 +24,16 @@ DEFAULT_MODULES = ("snac",)
 
 @dataclass(frozen=True)
 class PlannerContext:
-    """What a planner factory receives: the mission, a navigator around its KOZs, the camera's ground swath
-    (m), a seed for any randomness and the planner's options from the configuration."""
+    """What a planner factory receives: the mission, a navigator around its KOZs, the lawnmower's lane
+    spacing (m), a seed for any randomness, the planner's options from the configuration and the camera's
+    ground footprint (what the world model counts as seen)."""
 
     mission: Mission
     navigator: Navigator
     swath_m: float
     seed: int = 0
     options: Mapping[str, Any] = field(default_factory=dict)
+    footprint: Footprint | None = None
 
 
 def planner(name: str) -> Callable[[F], F]:

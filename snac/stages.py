@@ -42,9 +42,10 @@ class Selection(Protocol):
 
 @runtime_checkable
 class Coverage(Protocol):
-    """Low level: a sweep path over one AOI, entered near `start` ([] when nothing of it can be swept)."""
+    """Low level: a sweep path over one AOI, entered near `start`, given what the planning state says is
+    already seen ([] when nothing of it can be swept)."""
 
-    def sweep(self, aoi_id: str, start: Point2) -> list[Point2]: ...
+    def sweep(self, aoi_id: str, start: Point2, state: PlanningState | None = None) -> list[Point2]: ...
 
 
 @runtime_checkable
@@ -78,14 +79,19 @@ def truncate(path: Sequence[Point2], length_m: float) -> list[Point2]:
 class StagedPlanner:
     """A planner composed of a Selection, a Coverage and a Navigation: for each selected AOI, navigate to
     its sweep's entry, then fly the sweep (joins that are not free routed around the KOZs), at the
-    mission altitude. An AOI whose sweep is empty or unreachable is skipped with a warning."""
+    mission altitude. An AOI whose sweep is empty or unreachable is skipped with a warning. With a
+    `horizon` only the first `horizon` visits are flown: the planner is asked again when they are (a
+    receding horizon, so each AOI's sweep is planned from what is seen by then)."""
 
     def __init__(self, selection: Selection, coverage: Coverage, navigation: Navigation,
-                 triggers: ReplanTriggers = ReplanTriggers()) -> None:
+                 triggers: ReplanTriggers = ReplanTriggers(), horizon: int | None = None) -> None:
+        if horizon is not None and horizon < 1:
+            raise ValueError(f"horizon: expected a number of visits >= 1 or None, got {horizon!r}")
         self.selection = selection
         self.coverage = coverage
         self.navigation = navigation
         self.triggers = triggers
+        self.horizon = horizon
 
     def plan(self, state: PlanningState) -> Plan:
         """Waypoints for the selected AOIs, from the UAV's position."""
@@ -103,10 +109,14 @@ class StagedPlanner:
             points.append(p)
             legs.append(leg)
 
+        planned = 0
         for visit in self.selection.select(state):
-            sweep = self.coverage.sweep(visit.aoi_id, here)
+            if self.horizon is not None and planned >= self.horizon:
+                break
+            sweep = self.coverage.sweep(visit.aoi_id, here, state)
             if not sweep:
-                log.warning("AOI %s lies entirely within the KOZ margins; it is not swept", visit.aoi_id)
+                log.warning("AOI %s has nothing to sweep (it lies within the KOZ margins); it is skipped",
+                            visit.aoi_id)
                 continue
             try:
                 transit = self.navigation.path(here, sweep[0])
@@ -116,6 +126,7 @@ class StagedPlanner:
                 continue
             if visit.budget_s is not None:
                 inside = truncate([sweep[0], *inside], visit.budget_s * state.speed_mps)[1:]
+            planned += 1
             for p in transit[1:-1]:
                 add(p, TRANSIT)
             add(sweep[0], visit.aoi_id)

@@ -190,7 +190,7 @@ def test_a_planner_replans_when_the_belief_map_moves(tmp_path: Path) -> None:
 
 def test_an_unknown_planner_names_the_field_and_the_planners(tmp_path: Path, capsys) -> None:
     (tmp_path / "bad.toml").write_text('preset = "neusis"\nplanner = "spiral"\n')
-    with pytest.raises(ConfigError, match=r"bad.toml: planner: unknown planner 'spiral'; planners: lawnmower"):
+    with pytest.raises(ConfigError, match=r"bad.toml: planner: unknown planner 'spiral'; planners: belief-greedy, lawnmower, optimised-lawnmower, snac"):
         load_config(str(tmp_path / "bad.toml"))
     assert main(["run", "--seed", "50000", "--config", str(tmp_path / "bad.toml"), "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err

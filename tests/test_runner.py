@@ -13,7 +13,8 @@ import pytest
 
 from mission import GeneratorRequest, generate_scenario, save_scenario
 from neusis.cli import main
-from neusis.run_cli import mean_ci, write_bench
+from neusis.bench_stats import mean_ci
+from neusis.run_cli import write_bench
 from neusis.run_config import PRESETS, ConfigError, RunConfig, load_config
 from neusis.runner import MissionRunner
 
@@ -55,7 +56,8 @@ def test_config_files_toml_and_json_with_a_preset_base(tmp_path: Path) -> None:
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("run")
-    metrics = MissionRunner(short(), PRESETS["neusis"], out, cache_dir=str(out / "cache")).run()
+    # 30 s: SNaC hovers when no AOI can be reached within the time left, and the nearest is 15 s away
+    metrics = MissionRunner(short(limit_s=30.0), PRESETS["neusis"], out, cache_dir=str(out / "cache")).run()
     return out, metrics
 
 

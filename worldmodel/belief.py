@@ -28,13 +28,15 @@ from .knowledge import WorldKnowledge
 
 @dataclass
 class CoverageMap:
-    """Which ground cells (`cell_m` square) the camera has seen within `max_range_m`."""
+    """Which ground cells (`cell_m` square) the camera has seen within `max_range_m` (3D range) and, when set,
+    `max_ground_m` (ground distance from the camera)."""
 
     half_size_m: float
     cell_m: float = 2.0
     max_range_m: float = 60.0
     stride_px: int = 6
     seen: np.ndarray = field(default=None)  # type: ignore[assignment]
+    max_ground_m: float | None = None
 
     def __post_init__(self) -> None:
         n = int(np.ceil(2 * self.half_size_m / self.cell_m))
@@ -49,8 +51,11 @@ class CoverageMap:
         d = frame.depth[v, u].astype(np.float64)
         ok = np.isfinite(d) & (d > 0)
         pts = backproject(frame.camera, frame.intrinsics, u[ok], v[ok], d[ok])
-        rng = np.linalg.norm(pts - frame.camera.position, axis=1)
-        pts = pts[(rng <= self.max_range_m) & (pts[:, 2] < 2.5)]
+        rel = pts - frame.camera.position
+        keep = (np.linalg.norm(rel, axis=1) <= self.max_range_m) & (pts[:, 2] < 2.5)
+        if self.max_ground_m is not None:
+            keep &= np.hypot(rel[:, 0], rel[:, 1]) <= self.max_ground_m
+        pts = pts[keep]
         ix = np.floor((pts[:, 0] + self.half_size_m) / self.cell_m).astype(np.int64)
         iy = np.floor((pts[:, 1] + self.half_size_m) / self.cell_m).astype(np.int64)
         n = self.seen.shape[0]
@@ -71,7 +76,18 @@ class CoverageMap:
         """A read-only copy of the map (what the planner reads)."""
         seen = self.seen.copy()
         seen.setflags(write=False)
-        return CoverageMap(self.half_size_m, self.cell_m, self.max_range_m, self.stride_px, seen)
+        return CoverageMap(self.half_size_m, self.cell_m, self.max_range_m, self.stride_px, seen, self.max_ground_m)
+
+    def seen_at(self, points: np.ndarray) -> np.ndarray:
+        """Whether the cells holding the ground points (N x 2, ENU) are seen (False outside the map)."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        n = self.seen.shape[0]
+        ix = np.floor((pts[:, 0] + self.half_size_m) / self.cell_m).astype(np.int64)
+        iy = np.floor((pts[:, 1] + self.half_size_m) / self.cell_m).astype(np.int64)
+        inside = (ix >= 0) & (ix < n) & (iy >= 0) & (iy < n)
+        out = np.zeros(len(pts), dtype=bool)
+        out[inside] = self.seen[iy[inside], ix[inside]]
+        return out
 
     def centres(self) -> tuple[np.ndarray, np.ndarray]:
         n = self.seen.shape[0]

@@ -52,6 +52,10 @@ class WorldModelConfig(BaseModel):
     type_accuracy: float = Field(0.9, gt=0, lt=1)
     p_detect: float = Field(0.8, gt=0, le=1, description="belief map: P(a look at the EOI finds it)")
     false_match: float = Field(0.05, gt=0, le=1, description="belief map: P(a false candidate matches)")
+    seen_range_m: float = Field(60.0, gt=0, description="coverage map: ground within this range (m) of the camera "
+                                                        "counts as seen well (also the planner's footprint)")
+    seen_ground_m: float | None = Field(None, gt=0, description="coverage map: and within this ground distance (m), "
+                                                                "when set (oracle perception: its report radius)")
 
 
 @dataclass
@@ -102,7 +106,7 @@ class WorldModel:
         self.objects: dict[int, WorldObject] = {}
         self._by_track: dict[int, int] = {}
         self._next_id = 1
-        self.coverage = CoverageMap(knowledge.half_size_m)
+        self.coverage = CoverageMap(knowledge.half_size_m, max_range_m=c.seen_range_m, max_ground_m=c.seen_ground_m)
         self.belief = BeliefMap(knowledge, self.coverage, c.p_detect, c.false_match)
         self.online: list[Report] = []
         self._reported: dict[str, Report] = {}

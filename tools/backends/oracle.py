@@ -1,7 +1,9 @@
 """Oracle backends from the simulator's segmentation ("ground-truth perception", the paper's Table IV).
 
 They need `Frame.seg` (SimConfig(segmentation=True)) and `ToolResources.objects` (id -> ObjectInfo,
-from the simulator). `find` reports only cars within `report_radius_m` of the camera.
+from the simulator). `find` reports only cars within `report_radius_m` of the camera on the ground (the
+median ground distance of the car's visible pixels): at the mission altitude of 30 m a 3D radius of 25 m
+would hold no car at all, and a planar depth of 25 m only the image's bottom rows.
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from mission.camera import backproject
 from mission.frame import Frame
 
 from ..registry import backend
@@ -23,7 +26,8 @@ class OracleOptions(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    report_radius_m: float = Field(25.0, gt=0, description="cars farther than this from the camera are not found")
+    report_radius_m: float = Field(25.0, gt=0, description="cars farther than this from the camera, measured on the "
+                                                           "ground, are not found")
     min_pixels: int = Field(12, ge=1, description="cars with fewer visible pixels are not found")
 
 
@@ -68,9 +72,12 @@ class OracleFind(_Oracle):
             v, u = np.nonzero(seg == oid)
             if len(v) < self.options.min_pixels:
                 continue
-            depth = frame.depth[v, u]
-            rng = float(np.median(depth[np.isfinite(depth)])) if np.isfinite(depth).any() else np.inf
-            if rng > self.options.report_radius_m:
+            depth = frame.depth[v, u].astype(np.float64)
+            ok = np.isfinite(depth) & (depth > 0)
+            if not ok.any():
+                continue
+            rel = backproject(frame.camera, frame.intrinsics, u[ok], v[ok], depth[ok]) - frame.camera.position
+            if float(np.median(np.hypot(rel[:, 0], rel[:, 1]))) > self.options.report_radius_m:
                 continue
             out.append(Detection((float(u.min()), float(v.min()), float(u.max() + 1), float(v.max() + 1)), 1.0,
                                  object_name))
