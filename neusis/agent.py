@@ -108,7 +108,7 @@ def make_footprint(config: RunConfig, scenario: Scenario, env: Environment) -> F
     """The environment's camera at the mission altitude, limited to what the world model counts as seen."""
     cam, k, wm = env.camera, env.camera.intrinsics, config.worldmodel
     return Footprint.of_camera(scenario.mission.altitude_m, k.width, k.height, k.fx, k.fy, cam.pitch_deg,
-                               wm.seen_range_m, wm.seen_ground_m)
+                               wm.seen_range_m, wm.seen_ground_m, wm.seen_depth_m)
 
 
 def make_planner(config: RunConfig, scenario: Scenario, env: Environment, navigator: Navigator,

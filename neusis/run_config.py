@@ -68,6 +68,8 @@ class RunConfig(BaseModel):
     swath_overlap: float = Field(0.1, ge=0, lt=1)
     oracle_radius_m: float = Field(OracleOptions.model_fields["report_radius_m"].default, gt=0,
                                    description="oracle perception reports cars within this range (m)")
+    oracle_measure: Literal["ground", "depth"] = Field(OracleOptions.model_fields["measure"].default,
+                                                       description="how the oracle's range is measured")
     checkpoint_dir: str | None = Field(None, description="foundation perception: folder with owlvit/, sam/, clip/")
     seed: int = Field(0, ge=0, description="planner randomness (the baseline's AOI order)")
     stop_when_all_reported: bool = Field(True, description="end the mission once every EOI has a report")
@@ -105,10 +107,10 @@ class RunConfig(BaseModel):
     @model_validator(mode="after")
     def _oracle_sees_its_radius(self) -> "RunConfig":
         """With oracle perception the camera sees well (coverage map, planner footprint) only what the oracle
-        reports: ground within `oracle_radius_m`, unless `worldmodel.seen_ground_m` says otherwise."""
-        if self.perception == "oracle" and self.worldmodel.seen_ground_m is None:
-            object.__setattr__(self, "worldmodel", self.worldmodel.model_copy(
-                update={"seen_ground_m": self.oracle_radius_m}))
+        reports: within `oracle_radius_m` as the oracle measures it, unless `worldmodel` sets that limit."""
+        key = "seen_ground_m" if self.oracle_measure == "ground" else "seen_depth_m"
+        if self.perception == "oracle" and getattr(self.worldmodel, key) is None:
+            object.__setattr__(self, "worldmodel", self.worldmodel.model_copy(update={key: self.oracle_radius_m}))
         return self
 
     def tool_config(self) -> ToolConfig:
@@ -116,7 +118,8 @@ class RunConfig(BaseModel):
         b = dict(_PERCEPTION[self.perception])
         options: dict[str, dict[str, object]] = {}
         if self.perception == "oracle":
-            options = {f"{t}/oracle": {"report_radius_m": self.oracle_radius_m} for t in b}
+            options = {f"{t}/oracle": {"report_radius_m": self.oracle_radius_m, "measure": self.oracle_measure}
+                       for t in b}
         b["track"] = "ocsort" if self.tracking else "none"
         b["project_to_3d"] = self.projection
         return ToolConfig(backends={**b, **self.tools.backends}, options={**options, **self.tools.options},
@@ -153,6 +156,10 @@ PRESETS: dict[str, RunConfig] = {c.name: c for c in (
       for row, planner, label in (("lawnmower", "lawnmower", "baseline"),
                                   ("selection", "belief-greedy", "'+ AOI selection'"),
                                   ("optimised", "optimised-lawnmower", "'+ optimisation'"))),
+    _preset("oracle-depth", "ground-truth perception within 25 m of planar depth (a strip under the UAV), SNaC",
+            perception="oracle", oracle_measure="depth"),
+    _preset("oracle-depth-lawnmower", "ground-truth perception within 25 m of planar depth, lawnmower",
+            perception="oracle", oracle_measure="depth", planner="lawnmower"),
     _preset("foundation", "foundation models from checkpoint_dir (OWL-ViT find, SAM masks, zero-shot CLIP colour "
             "and type), point cloud, OC-SORT, Bayesian world model", perception="foundation"),
 )}

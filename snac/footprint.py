@@ -5,7 +5,8 @@ For a ground point at forward distance f and lateral offset l (metres, in the UA
 camera, pitched p below the horizon, has planar depth z = f cos p + h sin p, image offsets
 x = l / z and y = (h cos p - f sin p) / z. The point is seen when z > 0, |x| <= tan(hfov / 2),
 |y| <= tan(vfov / 2), its range sqrt(f^2 + l^2 + h^2) <= `max_range_m` and its ground distance
-sqrt(f^2 + l^2) <= `max_ground_m` (when set): the same limits the world model's coverage map applies.
+sqrt(f^2 + l^2) <= `max_ground_m` and its planar depth z <= `max_depth_m` (each when set): the same limits
+the world model's coverage map applies.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ class Footprint:
     tan_half_v: float
     max_range_m: float
     max_ground_m: float | None = None
+    max_depth_m: float | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.altitude_m) and self.altitude_m > 0):
@@ -36,15 +38,19 @@ class Footprint:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: expected a finite number > 0, got {v!r}")
-        if self.max_ground_m is not None and not (math.isfinite(self.max_ground_m) and self.max_ground_m > 0):
-            raise ValueError(f"max_ground_m: expected a finite number > 0 or None, got {self.max_ground_m!r}")
+        for name in ("max_ground_m", "max_depth_m"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: expected a finite number > 0 or None, got {v!r}")
 
     @classmethod
     def of_camera(cls, altitude_m: float, width_px: int, height_px: int, fx: float, fy: float, pitch_deg: float,
-                  max_range_m: float, max_ground_m: float | None = None) -> "Footprint":
+                  max_range_m: float, max_ground_m: float | None = None,
+                  max_depth_m: float | None = None) -> "Footprint":
         """The footprint of a pinhole camera (image size and focal lengths in pixels)."""
         return cls(float(altitude_m), float(pitch_deg), width_px / 2 / fx, height_px / 2 / fy, float(max_range_m),
-                   None if max_ground_m is None else float(max_ground_m))
+                   None if max_ground_m is None else float(max_ground_m),
+                   None if max_depth_m is None else float(max_depth_m))
 
     def sees_local(self, forward: np.ndarray, lateral: np.ndarray) -> np.ndarray:
         """Whether ground points at (forward, lateral) metres from the UAV, in its heading frame, are seen."""
@@ -59,6 +65,8 @@ class Footprint:
         ok &= ground2 + h * h <= self.max_range_m ** 2
         if self.max_ground_m is not None:
             ok &= ground2 <= self.max_ground_m ** 2
+        if self.max_depth_m is not None:
+            ok &= z <= self.max_depth_m
         return ok
 
     def sees(self, position: tuple[float, float], heading_rad: float, points: np.ndarray) -> np.ndarray:

@@ -71,8 +71,9 @@ def lane_angle(polygon: BaseGeometry | Sequence[Sequence[float]]) -> float:
 
 
 def sweep_lanes(polygon: BaseGeometry | Sequence[Sequence[float]], swath_m: float, headland_m: float = 0.0,
-                angle_rad: float | None = None) -> list[list[Lane]]:
-    """The lanes of each boustrophedon cell (bottom to top across the lane direction), in world coordinates."""
+                angle_rad: float | None = None, shift: float = 0.0) -> list[list[Lane]]:
+    """The lanes of each boustrophedon cell (bottom to top across the lane direction), in world coordinates;
+    `shift` (a fraction of the swath) moves every cell's lanes across, e.g. 0.5 for the gaps between them."""
     _check_swath(swath_m, headland_m)
     region = _geometry(polygon)
     if headland_m > 0 and not region.is_empty:
@@ -81,7 +82,7 @@ def sweep_lanes(polygon: BaseGeometry | Sequence[Sequence[float]], swath_m: floa
         return []
     angle = lane_angle(region) if angle_rad is None else float(angle_rad)
     local = affinity.rotate(region, -angle, origin=(0, 0), use_radians=True)
-    cells = [(cell, _cell_lanes(cell, swath_m)) for cell in _cells(local)]
+    cells = [(cell, _cell_lanes(cell, swath_m, shift)) for cell in _cells(local)]
     dropped: set[int] = set()
     for k in sorted(range(len(cells)), key=lambda i: cells[i][0].area):  # smallest first
         # a sliver cell already within the swath of the other cells' lanes needs no lanes of its own
@@ -99,14 +100,15 @@ def sweep_lanes(polygon: BaseGeometry | Sequence[Sequence[float]], swath_m: floa
 
 
 def boustrophedon(polygon: BaseGeometry | Sequence[Sequence[float]], swath_m: float, headland_m: float = 0.0,
-                  angle_rad: float | None = None, start: Sequence[float] | None = None) -> list[Point2]:
+                  angle_rad: float | None = None, start: Sequence[float] | None = None,
+                  shift: float = 0.0) -> list[Point2]:
     """A lawnmower path over the polygon shrunk by the headland: lanes `swath_m` apart, joined alternately.
 
     The lanes run along `angle_rad` (default: `lane_angle`), clipped to the polygon; a non-convex
     polygon is split into cells, each swept in turn, nearest entry first (from `start` if given).
     An empty or degenerate polygon gives [].
     """
-    cells = sweep_lanes(polygon, swath_m, headland_m, angle_rad)
+    cells = sweep_lanes(polygon, swath_m, headland_m, angle_rad, shift)
     if not cells:
         return []
     remaining = list(range(len(cells)))
@@ -156,9 +158,13 @@ class ListedOrder:
 class BoustrophedonCoverage:
     """Coverage: a boustrophedon sweep of each AOI outside the navigator's inflated KOZs, lanes along its long side."""
 
-    def __init__(self, mission: Mission, navigator: Navigator, swath_m: float) -> None:
+    def __init__(self, mission: Mission, navigator: Navigator, swath_m: float, revisit_discount: float = 0.5) -> None:
         _check_swath(swath_m, 0.0)
+        if not (math.isfinite(revisit_discount) and 0 <= revisit_discount <= 1):
+            raise ValueError(f"revisit_discount: expected a number in [0, 1], got {revisit_discount!r}")
         self.swath_m = float(swath_m)
+        self.revisit_discount = float(revisit_discount)
+        self._sweeps: dict[str, int] = {}
         keep_out = navigator.inflated.buffer(_CLEARANCE_M, join_style="mitre") if not navigator.inflated.is_empty \
             else Polygon()
         self._regions: dict[str, tuple[BaseGeometry, float]] = {}
@@ -168,14 +174,17 @@ class BoustrophedonCoverage:
             self._regions[aoi.id] = (poly.difference(keep_out), lane_angle(poly))
 
     def sweep(self, aoi_id: str, start: Point2, state: PlanningState | None = None) -> list[Point2]:
-        """The lawnmower path over the AOI's free part, entered at the cell end nearest `start` (blind to
-        what is already seen)."""
+        """The lawnmower path over the AOI's free part, entered at the cell end nearest `start` (blind to what
+        is already seen; every second sweep of an AOI flies the lanes moved by half the swath, over the gaps)."""
         region, angle = self._regions[aoi_id]
-        return boustrophedon(region, self.swath_m, angle_rad=angle, start=start)
+        k = self._sweeps.get(aoi_id, 0)
+        self._sweeps[aoi_id] = k + 1
+        return boustrophedon(region, self.swath_m, angle_rad=angle, start=start, shift=0.5 * (k % 2))
 
     def revisit_factor(self, aoi_id: str) -> float:
-        """Always 1: the lawnmower does not discount ground swept before."""
-        return 1.0
+        """What a further sweep of the AOI can still find relative to its belief: `revisit_discount` per sweep
+        already planned (the coverage map cannot tell a second look from the first)."""
+        return self.revisit_discount ** self._sweeps.get(aoi_id, 0)
 
     def sweep_time_s(self, aoi_id: str, state: PlanningState) -> float:
         """Seconds to fly the AOI's whole lawnmower path (computed once per AOI)."""
@@ -283,17 +292,21 @@ def _same(a: tuple[float, float], b: tuple[float, float]) -> bool:
     return abs(a[0] - b[0]) < 1e-6 and abs(a[1] - b[1]) < 1e-6
 
 
-def _cell_lanes(cell: BaseGeometry, swath_m: float) -> list[Lane]:
-    """Lanes along +x, `swath_m` apart and centred across the cell's height, clipped to the cell."""
+def _cell_lanes(cell: BaseGeometry, swath_m: float, shift: float = 0.0) -> list[Lane]:
+    """Lanes along +x, `swath_m` apart and centred across the cell's height (moved by `shift` swaths, those
+    that leave the cell dropped), clipped to the cell."""
     x0, y0, x1, y1 = cell.bounds
     h = y1 - y0
     if h < _EPS:
         return []
     n = max(1, math.ceil(h / swath_m - 1e-9))
     first = y0 + (h - (n - 1) * swath_m) / 2
+    ys = [first + k * swath_m for k in range(n)]
+    if shift:
+        ys = [y for y in (first + (k + shift) * swath_m for k in range(-1, n + 1)) if y0 + _EPS < y < y1 - _EPS]
+        ys = ys or [(y0 + y1) / 2]
     lanes: list[Lane] = []
-    for k in range(n):
-        y = first + k * swath_m
+    for y in ys:
         cut = cell.intersection(LineString([(x0 - 1, y), (x1 + 1, y)]))
         xs = [(min(a, b), max(a, b)) for g in getattr(cut, "geoms", [cut])
               if isinstance(g, LineString) and not g.is_empty

@@ -31,7 +31,8 @@ class PlannerOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     solver: SolverName = Field("cpsat", description="AOI selection: cpsat, minizinc or greedy")
-    time_limit_s: float = Field(0.5, gt=0, le=60, description="AOI selection: solve-time budget per replan (s)")
+    time_limit_s: float = Field(0.5, gt=0, le=60, description="AOI selection: budget per objective (CP-SAT "
+                                                              "deterministic s; MiniZinc s per phase)")
     overlap: float = Field(0.2, ge=0, lt=1, description="grid coverage: overlap of neighbouring lanes")
     lane_bias: float = Field(2.0, ge=1, description="grid coverage: cost of moving across the lanes vs along")
     belief_change: float | None = Field(0.2, gt=0, le=1, description="snac: replan when a belief moves this much")

@@ -14,7 +14,8 @@ The model (the same in `solve_cpsat` and in `models/selection.mzn`). AOIs i = 1.
             t_i in [0, T_i]   exploration time of AOI i (>= 1 when visited, 0 when not)
             s_i in [0, H]     when the exploration of AOI i starts (0 when not visited)
     s.t.    the x_ij form one circuit through node 0 and the visited AOIs (CP-SAT `AddCircuit`,
-            MiniZinc `subcircuit`); x_0j -> s_j = d_0j; x_ij -> s_j = s_i + t_i + d_ij; s_i + t_i <= H
+            MiniZinc `subcircuit`); x_0j -> s_j = d_0j; x_ij -> s_j = s_i + t_i + d_ij; s_i + t_i <= H;
+            and, implied by those but a much stronger bound: sum_i t_i + sum_{i, j > 0} d_ij x_ij <= H
     lexicographic objective
             1. max  F = sum_i r_i t_i        the expected number of EOIs found within H (times S)
             2. min  E = sum_i q_i s_i        then the earliest: AOIs holding more expected EOIs are
@@ -37,7 +38,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Protocol
@@ -332,11 +333,12 @@ class BeliefGreedy:
 
 
 class OptimisedSelection:
-    """Selection: the constraint model, solved by CP-SAT (default) or MiniZinc within a time budget; the
-    greedy route when the solver finds nothing in time or is missing (logged as a fallback)."""
+    """Selection: the constraint model, solved by CP-SAT (default; `time_limit_s` of deterministic time per
+    objective, at most 5x that of wall time) or MiniZinc (`time_limit_s` per phase); the greedy route when
+    the solver finds nothing in time or is missing (logged as a fallback)."""
 
     def __init__(self, travel: TravelTimes, sweeps: SweepTimes, solver: SolverName = "cpsat",
-                 time_limit_s: float = 1.0, on_solve: Callable[[SelectionResult], None] | None = None) -> None:
+                 time_limit_s: float = 1.0) -> None:
         if solver not in ("cpsat", "minizinc", "greedy"):
             raise ValueError(f"solver: expected cpsat, minizinc or greedy, got {solver!r}")
         if not (math.isfinite(time_limit_s) and time_limit_s > 0):
@@ -345,7 +347,6 @@ class OptimisedSelection:
         self.sweeps = sweeps
         self.solver = solver
         self.time_limit_s = float(time_limit_s)
-        self.on_solve = on_solve
         self.last: SelectionResult | None = None
 
     def solve(self, problem: SelectionProblem) -> SelectionResult:
@@ -356,7 +357,8 @@ class OptimisedSelection:
         why = "no solution in time"
         try:
             if self.solver == "cpsat":
-                res = solve_cpsat(problem, self.time_limit_s, 2.0 * self.time_limit_s, hint=greedy)
+                # the deterministic budget binds first, so that a replan repeats; the wall clock is a safety cap
+                res = solve_cpsat(problem, 5.0 * self.time_limit_s, self.time_limit_s, hint=greedy)
             else:
                 res = solve_minizinc(problem, time_limit_s=self.time_limit_s)
         except (ImportError, RuntimeError) as exc:
@@ -370,13 +372,5 @@ class OptimisedSelection:
         problem = build_problem(state, self.travel, self.sweeps)
         result = self.solve(problem)
         self.last = result
-        if self.on_solve is not None:
-            self.on_solve(result)
         return result.visits(problem)
 
-
-def as_mapping(result: SelectionResult, problem: SelectionProblem) -> Mapping[str, object]:
-    """A JSON-ready description of a solve (for events and benchmarks)."""
-    return {"solver": result.solver, "status": result.status, "objective": result.objective,
-            "seconds": round(result.seconds, 4),
-            "route": [[problem.aoi_ids[i], t] for i, t in result.route]}

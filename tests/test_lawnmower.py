@@ -168,3 +168,10 @@ def test_plan_validates_its_fields() -> None:
         Plan(waypoints=((0.0, 0.0, 30.0),), legs=())
     with pytest.raises(ValueError, match="finite"):
         Plan(waypoints=((0.0, math.nan, 30.0),), legs=("transit",))
+
+
+def test_a_shifted_sweep_flies_over_the_gaps_between_the_lanes() -> None:
+    lanes = [y for cell in sweep_lanes(box(0, 0, 100, 60), 20.0, angle_rad=0.0) for (_, y), _ in cell]
+    moved = [y for cell in sweep_lanes(box(0, 0, 100, 60), 20.0, angle_rad=0.0, shift=0.5) for (_, y), _ in cell]
+    assert sorted(lanes) == pytest.approx([10.0, 30.0, 50.0])
+    assert sorted(moved) == pytest.approx([20.0, 40.0])

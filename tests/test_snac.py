@@ -241,3 +241,16 @@ def test_the_model_sees_travel_around_kozs_and_beliefs() -> None:
     assert p.travel_s[1][2] > straight  # around the wall
     res = OptimisedSelection(travel, cover, "cpsat", 2.0).solve(p)
     assert p.aoi_ids[res.route[0][0]] == "far"  # 8x the belief outweighs the detour
+
+
+def test_the_readme_states_the_model_of_the_module_docstring() -> None:
+    """The README's equations are the module's (one statement of the model, copied verbatim)."""
+    from pathlib import Path
+
+    import snac.selection
+
+    doc = snac.selection.__doc__ or ""
+    start = doc.index("    data    H")
+    block = "\n".join(line[4:] for line in doc[start:doc.index("\n\n", start)].splitlines())
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert block in readme

@@ -29,7 +29,7 @@ from .knowledge import WorldKnowledge
 @dataclass
 class CoverageMap:
     """Which ground cells (`cell_m` square) the camera has seen within `max_range_m` (3D range) and, when set,
-    `max_ground_m` (ground distance from the camera)."""
+    `max_ground_m` (ground distance from the camera) and `max_depth_m` (planar depth)."""
 
     half_size_m: float
     cell_m: float = 2.0
@@ -37,6 +37,7 @@ class CoverageMap:
     stride_px: int = 6
     seen: np.ndarray = field(default=None)  # type: ignore[assignment]
     max_ground_m: float | None = None
+    max_depth_m: float | None = None
 
     def __post_init__(self) -> None:
         n = int(np.ceil(2 * self.half_size_m / self.cell_m))
@@ -50,6 +51,8 @@ class CoverageMap:
         u, v = u.ravel(), v.ravel()
         d = frame.depth[v, u].astype(np.float64)
         ok = np.isfinite(d) & (d > 0)
+        if self.max_depth_m is not None:
+            ok &= d <= self.max_depth_m
         pts = backproject(frame.camera, frame.intrinsics, u[ok], v[ok], d[ok])
         rel = pts - frame.camera.position
         keep = (np.linalg.norm(rel, axis=1) <= self.max_range_m) & (pts[:, 2] < 2.5)
@@ -76,7 +79,8 @@ class CoverageMap:
         """A read-only copy of the map (what the planner reads)."""
         seen = self.seen.copy()
         seen.setflags(write=False)
-        return CoverageMap(self.half_size_m, self.cell_m, self.max_range_m, self.stride_px, seen, self.max_ground_m)
+        return CoverageMap(self.half_size_m, self.cell_m, self.max_range_m, self.stride_px, seen, self.max_ground_m,
+                           self.max_depth_m)
 
     def seen_at(self, points: np.ndarray) -> np.ndarray:
         """Whether the cells holding the ground points (N x 2, ENU) are seen (False outside the map)."""

@@ -56,6 +56,8 @@ class WorldModelConfig(BaseModel):
                                                         "counts as seen well (also the planner's footprint)")
     seen_ground_m: float | None = Field(None, gt=0, description="coverage map: and within this ground distance (m), "
                                                                 "when set (oracle perception: its report radius)")
+    seen_depth_m: float | None = Field(None, gt=0, description="coverage map: and within this planar depth (m), when "
+                                                               "set (the depth-measured oracle's radius)")
 
 
 @dataclass
@@ -106,7 +108,8 @@ class WorldModel:
         self.objects: dict[int, WorldObject] = {}
         self._by_track: dict[int, int] = {}
         self._next_id = 1
-        self.coverage = CoverageMap(knowledge.half_size_m, max_range_m=c.seen_range_m, max_ground_m=c.seen_ground_m)
+        self.coverage = CoverageMap(knowledge.half_size_m, max_range_m=c.seen_range_m, max_ground_m=c.seen_ground_m,
+                                    max_depth_m=c.seen_depth_m)
         self.belief = BeliefMap(knowledge, self.coverage, c.p_detect, c.false_match)
         self.online: list[Report] = []
         self._reported: dict[str, Report] = {}

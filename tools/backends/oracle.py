@@ -1,14 +1,17 @@
 """Oracle backends from the simulator's segmentation ("ground-truth perception", the paper's Table IV).
 
 They need `Frame.seg` (SimConfig(segmentation=True)) and `ToolResources.objects` (id -> ObjectInfo,
-from the simulator). `find` reports only cars within `report_radius_m` of the camera on the ground (the
-median ground distance of the car's visible pixels): at the mission altitude of 30 m a 3D radius of 25 m
-would hold no car at all, and a planar depth of 25 m only the image's bottom rows.
+from the simulator). `find` reports only cars within `report_radius_m` of the camera: by default on the
+ground (the median ground distance of the car's visible pixels), since at the mission altitude of 30 m a
+3D radius of 25 m would hold no car at all; `measure="depth"` takes the median planar depth instead,
+which at 30 m and a 50 deg pitch leaves only the image's bottom rows (a 2-3 m deep strip under the UAV).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
 from mission.camera import backproject
@@ -26,8 +29,10 @@ class OracleOptions(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    report_radius_m: float = Field(25.0, gt=0, description="cars farther than this from the camera, measured on the "
-                                                           "ground, are not found")
+    report_radius_m: float = Field(25.0, gt=0, description="cars farther than this from the camera are not found")
+    measure: Literal["ground", "depth"] = Field("ground", description="report_radius_m is the ground distance from "
+                                                "the camera, or the planar depth (image z; this toolkit's oracle "
+                                                "before SNaC: only the image's bottom rows)")
     min_pixels: int = Field(12, ge=1, description="cars with fewer visible pixels are not found")
 
 
@@ -76,8 +81,12 @@ class OracleFind(_Oracle):
             ok = np.isfinite(depth) & (depth > 0)
             if not ok.any():
                 continue
-            rel = backproject(frame.camera, frame.intrinsics, u[ok], v[ok], depth[ok]) - frame.camera.position
-            if float(np.median(np.hypot(rel[:, 0], rel[:, 1]))) > self.options.report_radius_m:
+            if self.options.measure == "depth":
+                far = float(np.median(depth[ok]))
+            else:
+                rel = backproject(frame.camera, frame.intrinsics, u[ok], v[ok], depth[ok]) - frame.camera.position
+                far = float(np.median(np.hypot(rel[:, 0], rel[:, 1])))
+            if far > self.options.report_radius_m:
                 continue
             out.append(Detection((float(u.min()), float(v.min()), float(u.max() + 1), float(v.max() + 1)), 1.0,
                                  object_name))
