@@ -161,3 +161,16 @@ def test_bench_runs_isolated_and_resumes(tmp_path: Path, capsys) -> None:
     t0 = time.perf_counter()
     assert main(args) == 0  # resumes: the finished run is not flown again
     assert time.perf_counter() - t0 < 30
+
+
+def test_with_oracle_perception_the_camera_sees_only_the_oracles_range() -> None:
+    """The coverage map (and so the planner's footprint) counts as seen what the oracle can report."""
+    o, d, n = PRESETS["oracle"], PRESETS["oracle-depth"], PRESETS["neusis"]
+    assert (o.worldmodel.seen_ground_m, o.worldmodel.seen_depth_m) == (o.oracle_radius_m, None)
+    assert (d.worldmodel.seen_ground_m, d.worldmodel.seen_depth_m) == (None, d.oracle_radius_m)
+    assert (n.worldmodel.seen_ground_m, n.worldmodel.seen_depth_m) == (None, None)
+    assert o.tool_config().options["find/oracle"] == {"report_radius_m": 25.0, "measure": "ground"}
+    mine = RunConfig(perception="oracle", oracle_radius_m=40.0)
+    assert mine.worldmodel.seen_ground_m == 40.0
+    assert [PRESETS[f"oracle-{r}"].planner for r in ("lawnmower", "selection", "optimised")] + [o.planner] == [
+        "lawnmower", "belief-greedy", "optimised-lawnmower", "snac"]

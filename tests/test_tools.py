@@ -256,3 +256,15 @@ def test_crop_is_the_enlarged_box(one_car) -> None:
     patch = kit.crop(frame, Detection((10.0, 20.0, 30.0, 30.0), 1.0, "car"), margin=0.0)
     assert patch.shape == (10, 20, 3)
     assert np.array_equal(patch, frame.rgb[20:30, 10:30])
+
+
+def test_the_oracle_radius_is_measured_on_the_ground_or_in_depth(one_car) -> None:
+    """The car is 12 m from the camera on the ground and 20 m away along the optical axis."""
+    _, res, frame = one_car
+
+    def found(measure: str, radius: float) -> int:
+        kit = Toolkit(ToolConfig(backends={"find": "oracle"},
+                                 options={"find/oracle": {"report_radius_m": radius, "measure": measure}}), res)
+        return len(kit.find(frame, "car"))
+
+    assert (found("ground", 15.0), found("depth", 15.0), found("depth", 25.0), found("ground", 8.0)) == (1, 0, 1, 0)
