@@ -156,14 +156,18 @@ class ListedOrder:
 
 
 class BoustrophedonCoverage:
-    """Coverage: a boustrophedon sweep of each AOI outside the navigator's inflated KOZs, lanes along its long side."""
+    """Coverage: a boustrophedon sweep of each AOI outside the navigator's inflated KOZs, lanes along its long side;
+    with `shift_revisits` every second sweep of an AOI flies its lanes moved by half the swath (the baseline
+    re-flies the same lanes)."""
 
-    def __init__(self, mission: Mission, navigator: Navigator, swath_m: float, revisit_discount: float = 0.5) -> None:
+    def __init__(self, mission: Mission, navigator: Navigator, swath_m: float, revisit_discount: float = 0.5,
+                 shift_revisits: bool = False) -> None:
         _check_swath(swath_m, 0.0)
         if not (math.isfinite(revisit_discount) and 0 <= revisit_discount <= 1):
             raise ValueError(f"revisit_discount: expected a number in [0, 1], got {revisit_discount!r}")
         self.swath_m = float(swath_m)
         self.revisit_discount = float(revisit_discount)
+        self.shift_revisits = bool(shift_revisits)
         self._sweeps: dict[str, int] = {}
         keep_out = navigator.inflated.buffer(_CLEARANCE_M, join_style="mitre") if not navigator.inflated.is_empty \
             else Polygon()
@@ -175,11 +179,12 @@ class BoustrophedonCoverage:
 
     def sweep(self, aoi_id: str, start: Point2, state: PlanningState | None = None) -> list[Point2]:
         """The lawnmower path over the AOI's free part, entered at the cell end nearest `start` (blind to what
-        is already seen; every second sweep of an AOI flies the lanes moved by half the swath, over the gaps)."""
+        is already seen; with `shift_revisits`, every second sweep of an AOI flies over the gaps between the lanes)."""
         region, angle = self._regions[aoi_id]
         k = self._sweeps.get(aoi_id, 0)
         self._sweeps[aoi_id] = k + 1
-        return boustrophedon(region, self.swath_m, angle_rad=angle, start=start, shift=0.5 * (k % 2))
+        shift = 0.5 * (k % 2) if self.shift_revisits else 0.0
+        return boustrophedon(region, self.swath_m, angle_rad=angle, start=start, shift=shift)
 
     def revisit_factor(self, aoi_id: str) -> float:
         """What a further sweep of the AOI can still find relative to its belief: `revisit_discount` per sweep

@@ -3,8 +3,8 @@
 | planner | Selection | Coverage | replans when |
 |---|---|---|---|
 | `lawnmower` (baseline, `snac.lawnmower`) | random order, every AOI whole | boustrophedon | the plan is flown |
-| `belief-greedy` (+ AOI selection) | expected EOIs per second, every AOI whole | boustrophedon | each AOI is swept |
-| `optimised-lawnmower` (+ optimisation) | the constraint model, with time budgets | boustrophedon | each AOI's time is spent |
+| `belief-greedy` (+ AOI selection) | expected EOIs per second, every AOI whole | boustrophedon, a revisit over the gaps | each AOI is swept |
+| `optimised-lawnmower` (+ optimisation) | the constraint model, with time budgets | boustrophedon, a revisit over the gaps | each AOI's time is spent |
 | `snac` (+ area coverage) | the constraint model, with time budgets | grid viewpoints | an AOI's time is spent or its viewpoints are seen, a report, a belief moved by `belief_change` |
 
 The selecting planners fly one AOI per plan (a receding horizon), so each choice sees the belief map
@@ -63,7 +63,7 @@ def _travel(context: PlannerContext) -> AOITravel:
 def belief_greedy(context: PlannerContext) -> StagedPlanner:
     """+ AOI selection: the AOI with the most expected EOIs per second next, swept whole by the lawnmower."""
     _options(context)
-    cover = BoustrophedonCoverage(context.mission, context.navigator, context.swath_m)
+    cover = BoustrophedonCoverage(context.mission, context.navigator, context.swath_m, shift_revisits=True)
     return StagedPlanner(BeliefGreedy(_travel(context), cover), cover, context.navigator,
                          ReplanTriggers(plan_done=True), horizon=1)
 
@@ -72,7 +72,7 @@ def belief_greedy(context: PlannerContext) -> StagedPlanner:
 def optimised_lawnmower(context: PlannerContext) -> StagedPlanner:
     """+ optimisation: the constraint model picks the AOIs, their order and time; lawnmower sweeps."""
     opts = _options(context)
-    cover = BoustrophedonCoverage(context.mission, context.navigator, context.swath_m)
+    cover = BoustrophedonCoverage(context.mission, context.navigator, context.swath_m, shift_revisits=True)
     select = OptimisedSelection(_travel(context), cover, opts.solver, opts.time_limit_s)
     return StagedPlanner(select, cover, context.navigator, ReplanTriggers(plan_done=True), horizon=1)
 
