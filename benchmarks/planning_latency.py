@@ -56,6 +56,7 @@ def main() -> None:
     p.add_argument("--layouts", type=int, default=3)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--minizinc-limit", type=float, default=10.0, help="MiniZinc time limit per phase (s)")
+    p.add_argument("--sizes", default="4,8,12", help="numbers of AOIs")
     args = p.parse_args()
     warnings.filterwarnings("ignore")
     k = CameraIntrinsics.from_fov(320, 240)
@@ -63,12 +64,12 @@ def main() -> None:
     mzn = minizinc_solvers()
     print(f"MiniZinc solvers here: {', '.join(mzn) or 'none'}; CP-SAT: one worker, 1 s budget per objective")
     print("| AOIs | travel matrix ms | coverage plan ms | CP-SAT ms | CP-SAT status | MiniZinc ms | MiniZinc status "
-          "| same objective | whole replan ms |")
+          "| objectives: same / CP-SAT better / MiniZinc better | whole replan ms |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for n in (4, 8, 12):
+    for n in (int(v) for v in args.sizes.split(",")):
         cols: dict[str, list[float]] = {c: [] for c in ("travel", "cover", "cpsat", "mzn", "replan")}
         statuses: dict[str, list[str]] = {"cpsat": [], "mzn": []}
-        same: list[bool] = []
+        same: list[int] = []  # 0 same, 1 CP-SAT better, 2 MiniZinc better
         for seed in range(args.layouts):
             m = layout(n, 1000 * n + seed)
             nav = Navigator.for_mission(m)
@@ -92,7 +93,7 @@ def main() -> None:
                     if b is not None:
                         cols["mzn"].append(b.seconds)
                         statuses["mzn"].append(b.status)
-                        same.append(a.objective == b.objective)
+                        same.append(0 if a.objective == b.objective else 1 if a.objective > b.objective else 2)
                     else:
                         statuses["mzn"].append("no solution")
                 plan = planners().create("snac", PlannerContext(m, nav, 70.0, 0, {}, fp))
@@ -106,7 +107,7 @@ def main() -> None:
         def count(c: str) -> str:
             return ", ".join(f"{v} {s}" for s, v in sorted({s: statuses[c].count(s) for s in statuses[c]}.items()))
         print(f"| {n} | {med('travel')} | {med('cover')} | {med('cpsat')} | {count('cpsat')} | {med('mzn')} | "
-              f"{count('mzn') or '-'} | {sum(same)}/{len(same)} | {med('replan')} |")
+              f"{count('mzn') or '-'} | {same.count(0)} / {same.count(1)} / {same.count(2)} | {med('replan')} |")
 
 
 if __name__ == "__main__":
