@@ -155,6 +155,7 @@ def test_an_enclosed_region_is_unreachable(gap: float, size: float, wall: float,
         nav.path(inside, outside)
     # inside the enclosure the UAV can still move about
     other = (cx + 0.1, cy - 0.1)
+    assume(nav.segment_free(inside, other))  # walls this thick can leave no free room inside at all
     assert nav.path(inside, other) == [inside, other]
 
 

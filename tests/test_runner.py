@@ -32,7 +32,7 @@ def test_presets_are_the_papers_rows() -> None:
         "weak", "bbox_center", False, "none", "lawnmower")
     assert (n.perception, n.projection, n.tracking, n.worldmodel.mode) == ("default", "pointcloud", True, "bayesian")
     assert b.tool_config().backends["find"] == "classical" and b.tool_config().backends["track"] == "none"
-    assert PRESETS["oracle"].tool_config().options["find/oracle"] == {"report_radius_m": 25.0}
+    assert PRESETS["oracle"].tool_config().options["find/oracle"] == {"report_radius_m": 25.0, "measure": "ground"}
 
 
 def test_config_files_toml_and_json_with_a_preset_base(tmp_path: Path) -> None:
