@@ -24,7 +24,7 @@ pip=(.venv/bin/python -m pip install --quiet --disable-pip-version-check)
 if [ -n "$extras" ] && ! command -v minizinc >/dev/null 2>&1; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
     echo "setup.sh: installing minizinc (apt-get) for the selection-model tests"
-    { apt-get install -y -q minizinc || { apt-get update -q && apt-get install -y -q minizinc; }; } >/dev/null \
+    { apt-get install -y -q minizinc || { apt-get update -q && apt-get install -y -q minizinc; }; } >/dev/null 2>&1 \
       || echo "setup.sh: warning: could not install minizinc; the MiniZinc tests will skip" >&2
   else
     echo "setup.sh: note: no minizinc binary; install it (e.g. apt-get install minizinc) to run the MiniZinc tests" >&2
