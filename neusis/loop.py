@@ -138,6 +138,7 @@ class MissionLoop:
         self._should_stop = should_stop
         self._last_beliefs: AOIBeliefs | None = None
         self._frames = 0
+        self._hovering = False  # the last plan was empty: `plan_done` does not ask again
 
     # ----------------------------------------------------------------------------------- helpers
     def _time(self) -> float:
@@ -163,6 +164,7 @@ class MissionLoop:
     def _plan(self, agent: Agent, scenario: Scenario, position: tuple[float, float], trigger: str,
               beliefs: AOIBeliefs | None = None) -> Plan:
         plan = agent.planner.plan(self._state(agent, scenario, position, trigger, beliefs))
+        self._hovering = not plan.waypoints
         if plan.waypoints:
             self.env.command(FlyPath(waypoints=tuple(plan.waypoints), speed_mps=self.settings.speed_mps))
         else:
@@ -174,7 +176,7 @@ class MissionLoop:
         """The first trigger, of those the planner asks for, that fires now (and the belief map, when it
         was computed to decide)."""
         want = agent.planner.triggers
-        if want.plan_done and step.idle:
+        if want.plan_done and step.idle and not self._hovering:
             return PLAN_DONE, None
         if want.eoi_reported and reports:
             return EOI_REPORTED, None
@@ -220,6 +222,7 @@ class MissionLoop:
         agent: Agent | None = None
         status, error, reason = "running", None, None
         self._frames, loop_s = 0, 0.0
+        self._hovering = False
         try:
             agent, start = self._begin(scenario)
             for o in self.observers:

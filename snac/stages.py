@@ -81,7 +81,8 @@ class StagedPlanner:
     its sweep's entry, then fly the sweep (joins that are not free routed around the KOZs), at the
     mission altitude. An AOI whose sweep is empty or unreachable is skipped with a warning. With a
     `horizon` only the first `horizon` visits are flown: the planner is asked again when they are (a
-    receding horizon, so each AOI's sweep is planned from what is seen by then)."""
+    receding horizon, so each AOI's sweep is planned from what is seen by then). With nothing worth flying
+    the plan is empty: the UAV hovers until another trigger than `plan_done` fires."""
 
     def __init__(self, selection: Selection, coverage: Coverage, navigation: Navigation,
                  triggers: ReplanTriggers = ReplanTriggers(), horizon: int | None = None) -> None:
@@ -133,9 +134,6 @@ class StagedPlanner:
             for p in inside:
                 add(p, visit.aoi_id)
             here = sweep[-1] if visit.budget_s is None else (inside[-1] if inside else sweep[0])
-        if not points:  # nothing to sweep: hold position
-            points.append(here0)
-            legs.append(TRANSIT)
         return Plan(waypoints=tuple((x, y, z) for x, y in points), legs=tuple(legs))
 
     def _sweep(self, sweep: list[Point2]) -> list[Point2]:

@@ -232,3 +232,15 @@ def test_truncate_keeps_a_prefix_of_the_requested_length(path, length) -> None:
     assert cut[0] == path[0]
     assert got == pytest.approx(min(length, total), abs=1e-6)
     assert all(np.allclose(p, q) for p, q in zip(cut[:-1], path))
+
+
+def test_snac_hovers_when_no_aoi_can_be_reached_and_is_not_asked_every_tick(tmp_path: Path) -> None:
+    """Seed 50000's nearest AOI is 15 s away: with 8 s left the plan is empty, the UAV hovers, and
+    `plan_done` does not ask the planner again on every tick."""
+    s = generate_scenario(GeneratorRequest(seed=50000))
+    s = s.model_copy(update={"mission": s.mission.model_copy(update={"time_limit_s": 8.0})})
+    metrics = MissionRunner(s, PRESETS["oracle"], tmp_path, cache_dir=str(tmp_path / "c")).run()
+    assert metrics["status"] == "time_limit" and metrics["frames"] == 16, metrics["error"]
+    plans = [e for e in _events(tmp_path) if e["event"] == "plan"]
+    assert [(p["trigger"], p["waypoints"]) for p in plans] == [(START, [])]
+    assert metrics["path_length_m"] < 1.0
