@@ -39,7 +39,8 @@ def _fmt(m: float, h: float, n: int, signed: bool = False) -> str:
     return body + (f" ± {h:.1f}" if not math.isnan(h) else "")
 
 
-def _kth(key: str, k: int) -> Callable[[Run], float | None]:
+def kth(key: str, k: int) -> Callable[[Run], float | None]:
+    """The k-th entry of a run's list field `key` (None when the list is shorter or missing)."""
     def get(r: Run) -> float | None:
         v = r.get(key) or []
         return v[k] if k < len(v) else None
@@ -55,7 +56,7 @@ def bound_table(runs: Sequence[Run], configs: Sequence[str]) -> list[str]:
     for c in configs:
         cells = []
         for k in range(4):
-            pairs = [(_kth("search_time_s", k)(r), _kth("oracle_search_time_s", k)(r)) for r in runs
+            pairs = [(kth("search_time_s", k)(r), kth("oracle_search_time_s", k)(r)) for r in runs
                      if r["config_name"] == c]
             pairs = [(t, b) for t, b in pairs if t is not None and b is not None]
             if not pairs:
@@ -70,7 +71,7 @@ def bound_table(runs: Sequence[Run], configs: Sequence[str]) -> list[str]:
 PAIRED: tuple[tuple[str, Callable[[Run], float | None]], ...] = (
     ("success", lambda r: 100 * r["success_rate"]),
     ("F1 offline", lambda r: 100 * r["offline"]["f1"]),
-    ("search 1", _kth("search_time_s", 0)),
+    ("search 1", kth("search_time_s", 0)),
 )
 
 

@@ -18,7 +18,7 @@ from typing import Any
 from mission import EVALUATION_SEEDS, GeneratorRequest, ScenarioError, atomic_write_text, generate_scenario, load_scenario
 
 from .arguments import TIMES_OF_DAY, WEATHERS, parse_seeds
-from .bench_stats import bound_table, mean_ci, paired_table
+from .bench_stats import bound_table, kth, mean_ci, paired_table
 from .reason_cli import add_llm_options, llm_settings
 from .run_config import PRESETS, ConfigError, RunConfig, load_config
 
@@ -104,7 +104,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 COLUMNS = [("F1 offline", lambda m: 100 * m["offline"]["f1"]), ("F1 online", lambda m: 100 * m["online"]["f1"]),
            ("success", lambda m: 100 * m["success_rate"])] + [
-    (f"search {i + 1}", (lambda i: lambda m: m["search_time_s"][i])(i)) for i in range(4)] + [
+    (f"search {i + 1}", kth("search_time_s", i)) for i in range(4)] + [
     ("KOZ violations", lambda m: m["koz_violations"]), ("wall s", lambda m: m["wall_s"])]
 
 
@@ -208,13 +208,18 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _scored(run: dict[str, Any]) -> bool:
+    """A run that reached its end and was scored (the ones the tables average)."""
+    return run.get("status") in COMPLETE and run.get("scored", True)
+
+
 def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path) -> None:
     """results.csv (one row per run) and results.md (mean and 95 % interval per configuration)."""
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["config", "scenario", "status", *[name for name, _ in COLUMNS]])
     for r in results:
-        ok = r.get("status") in COMPLETE and r.get("scored", True)
+        ok = _scored(r)
         w.writerow([r["config_name"], r["scenario"], r.get("status"),
                     *[(f"{f(r):.3f}" if ok and f(r) is not None else "") for _, f in COLUMNS]])
     atomic_write_text(out / "results.csv", buf.getvalue())
@@ -222,7 +227,7 @@ def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path
              "|---|---|" + "---|" * len(COLUMNS)]
     for c in configs:
         rows = [r for r in results if r["config_name"] == c]
-        good = [r for r in rows if r.get("status") in COMPLETE and r.get("scored", True)]
+        good = [r for r in rows if _scored(r)]
         cells = []
         for _, f in COLUMNS:
             m, h, n = mean_ci([f(r) for r in good])
@@ -232,6 +237,6 @@ def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path
         lines.append(f"| {c} | {len(good)}{f' (+{failed} failed)' if failed else ''} | " + " | ".join(cells) + " |")
     lines.append("")
     lines.append("Mean ± 95 % interval (t) over runs; search times over the runs that found that many EOIs (n).")
-    done = [r for r in results if r.get("status") in COMPLETE and r.get("scored", True)]
+    done = [r for r in results if _scored(r)]
     lines += ["", *bound_table(done, configs), "", *paired_table(done, configs)]
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 from shapely import contains_xy
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
@@ -29,12 +30,10 @@ from mission.schema import Mission
 
 from .footprint import Footprint
 from .lawnmower import lane_angle
-from .navigation import Navigator
+from .navigation import SWEEP_CLEARANCE_M, Navigator
 from .state import PlanningState
 
 Point2 = tuple[float, float]
-
-_CLEARANCE_M = 0.05  # viewpoints keep this far outside the inflated KOZs
 
 
 @dataclass(frozen=True)
@@ -62,24 +61,20 @@ class GridCoverage:
         if swath <= 0:
             raise ValueError("footprint: the camera sees no ground at the mission altitude")
         self.footprint = footprint
-        self.navigator = navigator
         self.spacing_m = swath * (1.0 - overlap)
         self.lane_bias = float(lane_bias)
-        keep_out = navigator.inflated.buffer(_CLEARANCE_M, join_style="mitre") if not navigator.inflated.is_empty \
-            else Polygon()
         self._grids: dict[str, _AOIGrid] = {}
         for aoi in mission.aois:
             poly = Polygon(aoi.polygon)
-            self._grids[aoi.id] = _AOIGrid(self._lattice(poly.difference(keep_out), lane_angle(poly)),
-                                           lane_angle(poly))
+            angle = lane_angle(poly)
+            self._grids[aoi.id] = _AOIGrid(self._lattice(navigator.free_part(aoi.polygon, SWEEP_CLEARANCE_M), angle), angle)
 
     def _lattice(self, region: BaseGeometry, angle: float) -> np.ndarray:
         """Lattice points `spacing_m` apart over the region, lanes along `angle`, centred on it."""
         if region.is_empty or region.area < 1e-9:
             return np.zeros((0, 2))
         c, s = math.cos(angle), math.sin(angle)
-        coords = np.asarray(region.exterior.coords if hasattr(region, "exterior") else
-                            [p for g in region.geoms for p in g.exterior.coords])
+        coords = shapely.get_coordinates(region)  # holes lie inside the exterior: they do not move the extent
         u = coords[:, 0] * c + coords[:, 1] * s
         v = -coords[:, 0] * s + coords[:, 1] * c
         axes = []

@@ -25,7 +25,7 @@ from shapely.geometry.base import BaseGeometry
 
 from mission.schema import Mission
 
-from .navigation import Navigator
+from .navigation import SWEEP_CLEARANCE_M, Navigator
 from .registry import PlannerContext, planner
 from .stages import AOIVisit, StagedPlanner
 from .state import PlanningState, ReplanTriggers
@@ -34,7 +34,6 @@ Point2 = tuple[float, float]
 Lane = tuple[Point2, Point2]
 
 _EPS = 1e-9
-_CLEARANCE_M = 0.05  # sweep regions keep this far outside the inflated KOZs so lane ends are surely free
 
 
 def swath_width(altitude_m: float, hfov_deg: float = 90.0, pitch_deg: float = -50.0, overlap: float = 0.1) -> float:
@@ -169,13 +168,11 @@ class BoustrophedonCoverage:
         self.revisit_discount = float(revisit_discount)
         self.shift_revisits = bool(shift_revisits)
         self._sweeps: dict[str, int] = {}
-        keep_out = navigator.inflated.buffer(_CLEARANCE_M, join_style="mitre") if not navigator.inflated.is_empty \
-            else Polygon()
         self._regions: dict[str, tuple[BaseGeometry, float]] = {}
         self._lengths: dict[str, float] = {}
         for aoi in mission.aois:
             poly = Polygon(aoi.polygon)
-            self._regions[aoi.id] = (poly.difference(keep_out), lane_angle(poly))
+            self._regions[aoi.id] = (navigator.free_part(aoi.polygon, SWEEP_CLEARANCE_M), lane_angle(poly))
 
     def sweep(self, aoi_id: str, start: Point2, state: PlanningState | None = None) -> list[Point2]:
         """The lawnmower path over the AOI's free part, entered at the cell end nearest `start` (blind to what

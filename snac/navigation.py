@@ -44,6 +44,9 @@ _BOUNDARY_SAMPLE_M = 1.0
 _SIMPLIFY_M = 1e-7  # tolerance for cleaning the union's vertices
 _GRAZE_M = 1e-6  # a segment may come this close inside an inflated obstacle's boundary  # spacing of the candidate exit points along the inflated boundary
 _START, _GOAL = "__start__", "__goal__"
+#: How far the regions a coverage stage sweeps keep outside the inflated obstacles, so that lane ends and
+#: viewpoints are surely free (`Navigator.free_part`).
+SWEEP_CLEARANCE_M = 0.05
 
 
 class NavigationError(ValueError):
@@ -103,6 +106,7 @@ class Navigator:
         self._parts: list[Polygon] = [shapely.orient_polygons(g) for g in _polygons(merged)]
         self.inflated: Polygon | MultiPolygon = MultiPolygon(self._parts) if len(self._parts) != 1 else self._parts[0]
         shapely.prepare(self.inflated)
+        self._keep_out: dict[float, shapely.Geometry] = {}  # by clearance, for `free_part`
         # segments are tested against the obstacles shrunk by 1 um, so that running along (or grazing) an
         # obstacle's boundary is free whatever the rounding, while any real cut through it is not
         blockers = [p.buffer(-_GRAZE_M, join_style="mitre") for p in self._parts]
@@ -359,6 +363,15 @@ class Navigator:
                 return [s, *(xy[n] for n in nodes[1:-1]), g]
             finally:
                 graph.remove_nodes_from(added)
+
+    def free_part(self, ring: Ring2, clearance_m: float = 0.0) -> shapely.Geometry:
+        """The part of a polygon outside the inflated obstacles grown by `clearance_m` (mitred), e.g. what a
+        coverage stage may sweep so that its points are surely free."""
+        if clearance_m not in self._keep_out:
+            self._keep_out[clearance_m] = (Polygon() if self.inflated.is_empty else
+                                           self.inflated.buffer(clearance_m, join_style="mitre") if clearance_m > 0
+                                           else self.inflated)
+        return Polygon(ring).difference(self._keep_out[clearance_m])
 
     @property
     def inflated_parts(self) -> tuple[Polygon, ...]:

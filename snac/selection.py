@@ -224,11 +224,11 @@ def minizinc_solvers() -> list[str]:
         driver = minizinc.default_driver
         if driver is None:
             return []
-        available = {tag for s in driver.available_solvers().values() for sol in s for tag in sol.tags}
-        names = {sol.id.rsplit(".", 1)[-1] for s in driver.available_solvers().values() for sol in s}
+        solvers = [sol for group in driver.available_solvers().values() for sol in group]
     except Exception:  # noqa: BLE001 - a broken installation means: not available
         return []
-    return [name for name in ("chuffed", "gecode") if name in names or name in available]
+    names = {sol.id.rsplit(".", 1)[-1] for sol in solvers} | {tag for sol in solvers for tag in sol.tags}
+    return [name for name in ("chuffed", "gecode") if name in names]
 
 
 def solve_minizinc(problem: SelectionProblem, solver: str | None = None,
@@ -264,7 +264,8 @@ def solve_minizinc(problem: SelectionProblem, solver: str | None = None,
         if res.solution is None:
             return None
         statuses.append(res.status)
-        min_found = int(res.objective) if phase == 1 else min_found
+        if phase == 1:
+            min_found = int(res.objective)
     assert res is not None
     ts, ss, vs = res["t"], res["s"], res["visited"]
     route = tuple((i, int(ts[i])) for _, i in sorted((ss[i], i) for i in range(n) if vs[i]))
@@ -289,26 +290,20 @@ class SweepTimes(Protocol):
     def revisit_factor(self, aoi_id: str) -> float: ...
 
 
-def unreported_mass(state: PlanningState) -> dict[str, float]:
-    """m_i: the expected number of EOIs without a report in each AOI, from the belief map."""
-    done = state.reported_eois
-    return {a.id: float(sum(p.get(a.id, 0.0) for e, p in state.beliefs.p.items() if e not in done))
-            for a in state.mission.aois}
-
-
 def build_problem(state: PlanningState, travel: TravelTimes, sweeps: SweepTimes,
                   min_mass: float = MIN_MASS) -> SelectionProblem:
     """The model's instance for a planning state: the AOIs still worth a visit, their data, the time left."""
-    mass = {a: m * sweeps.revisit_factor(a) for a, m in unreported_mass(state).items()}
+    done = state.reported_eois
     ids, masses, sweep = [], [], []
     for a in state.mission.aois:
-        if mass[a.id] < min_mass:
+        mass = state.beliefs.mass(a.id, without=done) * sweeps.revisit_factor(a.id)  # m_i
+        if mass < min_mass:
             continue
         secs = sweeps.sweep_time_s(a.id, state)
         if secs <= 0:
             continue
         ids.append(a.id)
-        masses.append(mass[a.id])
+        masses.append(mass)
         sweep.append(max(1, int(math.ceil(secs))))
     between = travel.between(ids, state.speed_mps)
     start = travel.from_point(state.position, ids, state.speed_mps)

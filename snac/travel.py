@@ -32,10 +32,9 @@ class AOITravel:
     def __init__(self, mission: Mission, navigator: Navigator) -> None:
         self.navigator = navigator
         self.entries: dict[str, Point2] = {}
-        keep_out = navigator.inflated
         for aoi in mission.aois:
             poly = Polygon(aoi.polygon)
-            free = poly.difference(keep_out) if not keep_out.is_empty else poly
+            free = navigator.free_part(aoi.polygon)
             target = poly.centroid
             if free.is_empty:
                 p = target

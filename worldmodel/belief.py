@@ -12,7 +12,7 @@ so a covered AOI without a match loses belief, and one with a good match gains i
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Protocol
@@ -58,12 +58,15 @@ class CoverageMap:
         keep = (np.linalg.norm(rel, axis=1) <= self.max_range_m) & (pts[:, 2] < 2.5)
         if self.max_ground_m is not None:
             keep &= np.hypot(rel[:, 0], rel[:, 1]) <= self.max_ground_m
-        pts = pts[keep]
-        ix = np.floor((pts[:, 0] + self.half_size_m) / self.cell_m).astype(np.int64)
-        iy = np.floor((pts[:, 1] + self.half_size_m) / self.cell_m).astype(np.int64)
+        iy, ix, inside = self._index(pts[keep])
+        return np.unique(np.stack([iy[inside], ix[inside]], axis=1), axis=0)
+
+    def _index(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The cell (iy, ix) holding each ENU point (only x, y are read), and whether it lies on the map."""
+        ix = np.floor((points[:, 0] + self.half_size_m) / self.cell_m).astype(np.int64)
+        iy = np.floor((points[:, 1] + self.half_size_m) / self.cell_m).astype(np.int64)
         n = self.seen.shape[0]
-        keep = (ix >= 0) & (ix < n) & (iy >= 0) & (iy < n)
-        return np.unique(np.stack([iy[keep], ix[keep]], axis=1), axis=0)
+        return iy, ix, (ix >= 0) & (ix < n) & (iy >= 0) & (iy < n)
 
     def mark(self, cells: np.ndarray) -> None:
         if len(cells):
@@ -85,10 +88,7 @@ class CoverageMap:
     def seen_at(self, points: np.ndarray) -> np.ndarray:
         """Whether the cells holding the ground points (N x 2, ENU) are seen (False outside the map)."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        n = self.seen.shape[0]
-        ix = np.floor((pts[:, 0] + self.half_size_m) / self.cell_m).astype(np.int64)
-        iy = np.floor((pts[:, 1] + self.half_size_m) / self.cell_m).astype(np.int64)
-        inside = (ix >= 0) & (ix < n) & (iy >= 0) & (iy < n)
+        iy, ix, inside = self._index(pts)
         out = np.zeros(len(pts), dtype=bool)
         out[inside] = self.seen[iy[inside], ix[inside]]
         return out
@@ -173,9 +173,9 @@ class AOIBeliefs:
         """P(the EOI is in the AOI) (0 for a pair the map does not hold)."""
         return float(self.p.get(eoi_id, {}).get(aoi_id, 0.0))
 
-    def mass(self, aoi_id: str) -> float:
-        """The expected number of EOIs in an AOI: the sum of its beliefs over the EOIs."""
-        return float(sum(a.get(aoi_id, 0.0) for a in self.p.values()))
+    def mass(self, aoi_id: str, without: Collection[str] = ()) -> float:
+        """The expected number of EOIs in an AOI: the sum of its beliefs over the EOIs (those in `without` left out)."""
+        return float(sum(a.get(aoi_id, 0.0) for e, a in self.p.items() if e not in without))
 
     def max_change(self, other: "AOIBeliefs | None") -> float:
         """The largest absolute difference of one belief between two maps (inf when there is no other)."""

@@ -11,7 +11,7 @@ from typing import Any
 from mission import atomic_write_text
 from mission.schema import Scenario
 from mission.scoring import score_reports
-from mission.world import resolve_world
+from mission.world import ResolvedWorld, resolve_world
 from snac.bound import oracle_search_times
 
 from ..loop import COMPONENTS, LoopObserver, LoopSettings, Planned, RunEnd, RunStart, Tick
@@ -75,9 +75,9 @@ def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: f
     if any(e.id not in scenario.truth for e in scenario.mission.eois):
         return {**base, "scored": False, "success_rate": None, "online": None, "offline": None,
                 "search_time_s": [None] * max(4, n), "found": None}
-    on = score_reports(scenario, [r.to_eoi_report() for r in end.online])
-    bound = oracle_bound(scenario, end)
-    off = score_reports(scenario, [r.to_eoi_report() for r in end.offline])
+    world = resolve_world(scenario)  # once, for both scores and the bound
+    on = score_reports(scenario, [r.to_eoi_report() for r in end.online], world)
+    off = score_reports(scenario, [r.to_eoi_report() for r in end.offline], world)
     times = on.search_times()
     return {
         **base, "scored": True,
@@ -87,18 +87,18 @@ def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: f
         "offline": {"precision": off.precision, "recall": off.recall, "f1": off.f1, "reports": off.n_reports,
                     "correct": off.n_correct_reports, "success_rate": off.success_rate},
         "search_time_s": [times[i] if i < len(times) else None for i in range(max(4, n))],
-        "oracle_search_time_s": bound,
+        "oracle_search_time_s": oracle_bound(scenario, world, end),
         "found": on.found,
     }
 
 
-def oracle_bound(scenario: Scenario, end: RunEnd, speed_mps: float = LoopSettings().speed_mps) -> list[float | None] | None:
+def oracle_bound(scenario: Scenario, world: ResolvedWorld, end: RunEnd,
+                 speed_mps: float = LoopSettings().speed_mps) -> list[float | None] | None:
     """The shortest flight's times to within camera reach of the 1st..k-th EOI (`snac.bound`), or None
     when the run has no agent or footprint to measure it with."""
     agent = end.agent
     if agent is None or agent.footprint is None:
         return None
-    world = resolve_world(scenario)
     cars = [world.car(scenario.truth[e.id]).centre for e in scenario.mission.eois]
     m = scenario.mission
     times = oracle_search_times((m.start.x, m.start.y), [(c[0], c[1]) for c in cars], agent.navigator,
