@@ -6,11 +6,11 @@ from collections.abc import Iterable, Iterator
 
 from shapely.geometry import Point
 
+from .descriptions import DescriptionError, parse_description
 from .errors import ScenarioError
 from .geometry import polygon_from_points, world_bounds
 from .layout import Layout
 from .schema import Scenario
-from .vocabulary import CAR_COLORS, CAR_TYPES, named_attributes
 from .world import ResolvedWorld, car_spec, layout_for, resolve_world
 
 
@@ -31,11 +31,10 @@ def scenario_problems(scenario: Scenario, layout: Layout | None = None) -> list[
     out += _duplicates("mission.kozs", (k.id for k in m.kozs))
     out += _duplicates("world.cars", (c.id for c in w.cars))
     for i, e in enumerate(m.eois):
-        if named_attributes(e.description).empty:
-            out.append(ScenarioError(
-                f"mission.eois[{i}].description",
-                f"'{e.description}' names no car attribute the vocabulary knows "
-                f"(colours: {', '.join(CAR_COLORS)}; types: {', '.join(CAR_TYPES)})"))
+        try:
+            parse_description(e.description)
+        except DescriptionError as exc:  # an unknown word, no attribute, or a formula no car (or every car) matches
+            out.append(ScenarioError(f"mission.eois[{i}].description", str(exc)))
     bounds = world_bounds(w.size_m)
     half = w.size_m / 2
     if not bounds.covers(Point(m.start.x, m.start.y)):

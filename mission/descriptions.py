@@ -1,9 +1,13 @@
 """EOI descriptions as symbolic formulas: sympy logic over attribute predicates (`color_red & type_suv`).
 
 "a blue or green sedan" -> `(color_blue | color_green) & type_sedan`; "a car that is not white" ->
-`~color_white`; "a red SUV or a blue sedan" -> `(color_red & type_suv) | (color_blue & type_sedan)`.
-The reasoner, GRiD and the world model share this form; `match_probability` is the exact probability
-of the formula when colour and type are independent categorical variables (a car has one of each).
+`~color_white`; "a red SUV or a blue sedan" -> `(color_red & type_suv) | (color_blue & type_sedan)`;
+"a dark-coloured sedan" -> `(color_black | color_blue | color_green | color_red) & type_sedan`.
+Every word must be known to the vocabulary (an attribute, a colour class, a negation, "or", an
+article, or a function word such as "car", "that", "coloured"); any other word is an error that
+names it, so a description is never silently broadened. The reasoner, GRiD and the world model
+share this form; `match_probability` is the exact probability of the formula when colour and type
+are independent categorical variables (a car has one of each).
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from functools import cached_property
 import sympy
 from sympy.logic.boolalg import Boolean, BooleanFalse, BooleanTrue
 
-from .vocabulary import CAR_COLORS, CAR_TYPES, COLOR_SYNONYMS, TYPE_SYNONYMS
+from .vocabulary import CAR_COLORS, CAR_TYPES, COLOR_CLASSES, COLOR_SYNONYMS, FUNCTION_WORDS, TYPE_SYNONYMS
 
 #: Words that negate the attribute (group) after them.
 NEGATIONS = ("not", "non", "except", "excluding", "but not", "other than", "isn't", "is not", "neither")
@@ -30,7 +34,7 @@ CONJUNCTIONS = ("and", "with", "also")
 
 
 class DescriptionError(ValueError):
-    """A description cannot be turned into a formula (names no attribute, or can never match)."""
+    """A description cannot be turned into a formula (an unknown word, names no attribute, or can never match)."""
 
 
 def color_symbol(color: str) -> sympy.Symbol:
@@ -47,35 +51,65 @@ TYPE_SYMBOLS = {t: type_symbol(t) for t in CAR_TYPES}
 
 @dataclass(frozen=True)
 class _Tok:
-    kind: str  # "color", "type", "or", "and", "not", "article", "word"
-    value: str
+    kind: str  # "color", "type", "or", "and", "not", "article"
+    values: tuple[str, ...]
+    shade: bool = False  # a colour class ("dark"), the shade of the colour right after it
+    span: tuple[int, int] = (0, 0)
 
 
-def _phrases() -> list[tuple[str, str, str]]:
-    out = [(p, "color", v) for p, v in COLOR_SYNONYMS.items()] + [(p, "type", v) for p, v in TYPE_SYNONYMS.items()]
-    out += [(p, "not", p) for p in NEGATIONS] + [(p, "or", p) for p in DISJUNCTIONS]
-    out += [(p, "article", p) for p in ARTICLES] + [(p, "and", p) for p in CONJUNCTIONS]
+def _phrases() -> list[tuple[str, str, tuple[str, ...]]]:
+    out = [(p, "color", (v,)) for p, v in COLOR_SYNONYMS.items()] + [(p, "type", (v,)) for p, v in TYPE_SYNONYMS.items()]
+    out += [(p, "shade", vs) for p, vs in COLOR_CLASSES.items()]
+    out += [(p, "not", (p,)) for p in NEGATIONS] + [(p, "or", (p,)) for p in DISJUNCTIONS]
+    out += [(p, "article", (p,)) for p in ARTICLES] + [(p, "and", (p,)) for p in CONJUNCTIONS]
     return sorted(out, key=lambda x: -len(x[0]))
 
 
 _PHRASES = _phrases()
 _PHRASE_RE = re.compile(r"\b(" + "|".join(re.escape(p) for p, _, _ in _PHRASES) + r")\b")
 _KIND = {p: (k, v) for p, k, v in reversed(_PHRASES)}
+_WORD_RE = re.compile(r"[^\W_]+(?:'[^\W_]+)*")
 
 
-def _tokens(text: str) -> tuple[list[_Tok], list[str]]:
-    """Known phrases as tokens, in order; the other words are returned as ignored."""
-    low = re.sub(r"[-/]", " ", text.lower())
+def _normalise(text: str) -> str:
+    """Lower case; hyphens and slashes as spaces ("non-white", "dark-coloured"), one space between words."""
+    low = text.lower().replace("\u2019", "'").replace("\u00d7", "x")
+    return re.sub(r"\s+", " ", re.sub(r"[-/]", " ", low)).strip()
+
+
+@dataclass(frozen=True)
+class _Words:
+    tokens: list[_Tok]
+    ignored: list[str]  # function words, and shades before a colour
+    unknown: list[str]  # words the vocabulary does not know
+
+
+def _tokens(text: str) -> _Words:
+    """Known phrases as tokens, in order; function words as ignored; every other word as unknown."""
+    low = _normalise(text)
     toks: list[_Tok] = []
     ignored: list[str] = []
+    unknown: list[str] = []
+
+    def others(chunk: str) -> None:
+        for w in _WORD_RE.findall(chunk):
+            (ignored if w in FUNCTION_WORDS else unknown).append(w)
+
     pos = 0
     for m in _PHRASE_RE.finditer(low):
-        ignored += re.findall(r"[a-z0-9']+", low[pos:m.start()])
-        kind, value = _KIND[m.group(1)]
-        toks.append(_Tok(kind, value))
+        others(low[pos:m.start()])
+        kind, values = _KIND[m.group(1)]
+        toks.append(_Tok("color" if kind == "shade" else kind, values, kind == "shade", m.span()))
         pos = m.end()
-    ignored += re.findall(r"[a-z0-9']+", low[pos:])
-    return toks, ignored
+    others(low[pos:])
+    out: list[_Tok] = []
+    for i, t in enumerate(toks):  # "dark blue": the shade of blue, which names blue
+        nxt = toks[i + 1] if i + 1 < len(toks) else None
+        if t.shade and nxt is not None and nxt.kind == "color" and not nxt.shade and not low[t.span[1]:nxt.span[0]].strip():
+            ignored.append(low[t.span[0]:t.span[1]])
+            continue
+        out.append(t)
+    return _Words(out, ignored, unknown)
 
 
 class _Parser:
@@ -134,12 +168,12 @@ class _Parser:
         if t is None or t.kind not in ("color", "type"):
             raise DescriptionError(f"{self.text!r}: a negation must be followed by a colour or type")
         kind = t.kind
-        atoms = [t.value]
+        atoms = list(t.values)
         self.i += 1
         while True:
             a, b = self.peek(), self.peek(1)
             if a is not None and a.kind == "or" and b is not None and b.kind == kind:
-                atoms.append(b.value)
+                atoms += b.values
                 self.i += 2
                 continue
             break
@@ -155,7 +189,8 @@ def _atoms(formula: Boolean, prefix: str) -> tuple[str, ...]:
 @dataclass(frozen=True)
 class Description:
     """An EOI description and its formula; `template` is its shape with attributes abstracted
-    (`c0 & t0` for both "a red SUV" and "a blue sedan") and `params` fills the template's slots."""
+    (`c0 & t0` for both "a red SUV" and "a blue sedan") and `params` fills the template's slots;
+    `ignored` are the words that carry no attribute meaning (function words, a shade before a colour)."""
 
     text: str
     formula: Boolean
@@ -207,9 +242,9 @@ class Description:
                 seqs = [s + p for s in seqs for p in itertools.permutations(g)]
             return seqs
 
-        def skey(node: sympy.Basic) -> tuple:
+        def skey(node: sympy.Basic) -> tuple:  # name-free: an atom is known by its category and signature
             if isinstance(node, sympy.Symbol):
-                return ("S", node.name.split("_", 1)[0])
+                return ("S", node.name.split("_", 1)[0], tuple(sorted(sig[node])))
             return (type(node).__name__, tuple(sorted(skey(a) for a in node.args)))
 
         seen: list[sympy.Symbol] = []
@@ -289,16 +324,24 @@ def _distribution(p: Mapping[str, float] | None, labels: tuple[str, ...], what: 
 
 
 def parse_description(text: str) -> Description:
-    """The formula of a free-text EOI description; DescriptionError when it names no colour or type,
-    or when no car could ever match it ("a red and white car": a car has one colour)."""
+    """The formula of a free-text EOI description; DescriptionError when it uses a word the vocabulary
+    does not know (naming it), names no colour or type, or when no car could ever match it ("a red and
+    white car": a car has one colour)."""
     if not isinstance(text, str) or not text.strip():
         raise DescriptionError("a description must be non-empty text")
-    toks, ignored = _tokens(text)
+    words = _tokens(text)
+    if words.unknown:
+        unknown = ", ".join(f"'{w}'" for w in dict.fromkeys(words.unknown))
+        raise DescriptionError(
+            f"{text!r}: unknown word(s) {unknown}; the vocabulary knows the colours {', '.join(CAR_COLORS)}, the "
+            f"colour classes {', '.join(COLOR_CLASSES)} and the types {', '.join(CAR_TYPES)} (synonyms and function "
+            "words: mission/vocabulary.py), and a word it does not know is never ignored")
+    toks = words.tokens
     if not any(t.kind in ("color", "type") for t in toks):
         raise DescriptionError(f"{text!r} names no colour ({', '.join(CAR_COLORS)}) or type "
                                f"({', '.join(CAR_TYPES)}), synonyms included")
     formula = _Parser(toks, text).parse()
-    d = Description(text, formula, tuple(ignored))
+    d = Description(text, formula, tuple(words.ignored))
     if isinstance(formula, BooleanFalse) or not any(d.holds(c, t) for c in CAR_COLORS for t in CAR_TYPES):
         raise DescriptionError(f"{text!r} can never match: a car has exactly one colour and one type "
                                f"(formula {sympy.sstr(formula)}; did you mean 'or'?)")

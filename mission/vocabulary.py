@@ -16,6 +16,10 @@ TYPE_SYNONYMS: dict[str, str] = {
     "sport utility vehicle": "suv",
     "sports utility vehicle": "suv",
     "crossover": "suv",
+    "4x4": "suv",
+    "4 x 4": "suv",
+    "4 by 4": "suv",
+    "four by four": "suv",
 }
 
 #: Words that name a colour.
@@ -27,6 +31,25 @@ COLOR_SYNONYMS: dict[str, str] = {
     "scarlet": "red",
     "navy": "blue",
 }
+
+#: Words that name a class of colours (a disjunction of the colours listed). "dark" and "light" follow
+#: the relative luminance of the paint colours (PAINT_RGB): dark below 0.2, light above 0.3 (orange,
+#: 0.29, is neither). Directly before a colour ("dark blue", "light grey") such a word is the shade of
+#: that colour and names the colour alone: the vocabulary has one shade of each colour.
+COLOR_CLASSES: dict[str, tuple[str, ...]] = {
+    "dark": ("black", "blue", "green", "red"),
+    "light": ("white", "silver", "yellow"),
+    "pale": ("white", "silver", "yellow"),
+}
+
+#: Words that carry no attribute meaning in a description: the head noun of any car, relative
+#: pronouns, copulas and "coloured" ("a dark-coloured sedan" is a dark sedan). Every other word a
+#: description uses must be known (an attribute, a class, a negation, "or", an article) or it is an
+#: error that names the word: meaning is never dropped silently.
+FUNCTION_WORDS: frozenset[str] = frozenset({
+    "car", "vehicle", "automobile", "one", "that", "which", "is", "it", "its", "has", "in", "of",
+    "coloured", "colored", "colour", "color", "painted", "paint",
+})
 
 #: sRGB reference paint colours (0-255) used by the simulator.
 PAINT_RGB: dict[str, tuple[int, int, int]] = {

@@ -109,8 +109,8 @@ def cmd_reason(args: argparse.Namespace) -> int:
         return _error(str(exc))
     d = record.description
     info: dict[str, Any] = {"description": d.text, "formula": d.formula_text, "template": d.template,
-                            "params": d.params, "key": record.key, "source": record.source, "model": record.model,
-                            "from_cache": record.from_cache,
+                            "params": d.params, "words_not_used": list(d.ignored), "key": record.key,
+                            "source": record.source, "model": record.model, "from_cache": record.from_cache,
                             "attempts": [{"n": a.n, "source": a.source, "model": a.model, "seconds": round(a.seconds, 3),
                                           "error": a.error} for a in record.attempts],
                             "code": record.program.code}

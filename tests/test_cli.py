@@ -71,3 +71,16 @@ def test_bad_pose_is_a_usage_error(scenario_file: Path, tmp_path: Path) -> None:
 def test_every_command_has_help(sub: list[str]) -> None:
     r = neusis(*sub, "--help")
     assert r.returncode == 0 and "usage: neusis" in r.stdout
+
+
+def test_reason_json_says_which_words_it_did_not_use(capsys) -> None:
+    """`neusis reason --json` carries the words that gave no meaning; an unknown word is an error naming it."""
+    from neusis.cli import main
+
+    assert main(["reason", "a dark-coloured sedan", "--no-cache", "--no-trial", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["words_not_used"] == ["coloured"]
+    assert info["formula"] == "type_sedan & (color_black | color_blue | color_green | color_red)"
+    assert main(["reason", "the silver 4x4 parked outside", "--no-cache", "--no-trial", "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "'parked'" in err and "'outside'" in err

@@ -111,3 +111,23 @@ def test_generated_scenario_with_one_error_exits_2(generated_file, tmp_path):
     path.write_text(json.dumps(data), encoding="utf-8")
     line = assert_one_line_error(validate(path), "format", path)
     assert "unsupported format" in line
+
+
+def test_description_with_an_unknown_word_exits_2_naming_it(tmp_path):
+    """'a purple sedan' must not be validated as 'a sedan'."""
+    data = small_scenario()
+    data["mission"]["eois"][0]["description"] = "a purple sedan"
+    path = tmp_path / "purple.json"
+    path.write_text(json.dumps(data), encoding="utf-8")
+    line = assert_one_line_error(validate(path), "mission.eois[0].description", path)
+    assert "unknown word" in line and "'purple'" in line
+
+
+def test_understood_descriptions_exit_0(tmp_path):
+    data = small_scenario()
+    data["mission"]["eois"] = [{"id": "eoi1", "description": "the silver 4x4"},
+                               {"id": "eoi2", "description": "a dark-coloured sedan"}]
+    path = tmp_path / "understood.json"
+    path.write_text(json.dumps(data), encoding="utf-8")
+    result = validate(path)
+    assert result.returncode == 0, (result.stdout, result.stderr)

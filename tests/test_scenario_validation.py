@@ -499,21 +499,40 @@ def test_generated_car_id_is_free_without_generation(base):
 
 # --------------------------------------------------------------------------------------------- descriptions
 
-@pytest.mark.parametrize("description", ["a vehicle", "something shiny", "a car", "the carred one",
-                                         "a redish sedans"])
+@pytest.mark.parametrize("description", ["a vehicle", "a car", "the one"])
 def test_description_naming_no_car_attribute(base, description):
     base["mission"]["eois"][0]["description"] = description
-    err = expect_error(base, "mission.eois[0].description", "names no car attribute")
+    err = expect_error(base, "mission.eois[0].description", "names no colour")
     assert description in err.message
+
+
+@pytest.mark.parametrize("description, word", [
+    ("something shiny", "shiny"), ("the carred one", "carred"), ("a redish sedans", "redish"),
+    ("a dark-coloured hatchback", "hatchback"), ("the one parked near the gray house", "parked"),
+    ("a purple sedan", "purple"), ("a silver 4x4 towing a trailer", "towing"),
+])
+def test_description_with_an_unknown_word(base, description, word):
+    """A word the vocabulary does not know is an error naming it, never dropped ("a purple sedan" is no "sedan")."""
+    base["mission"]["eois"][0]["description"] = description
+    err = expect_error(base, "mission.eois[0].description", "unknown word")
+    assert f"'{word}'" in err.message and description in err.message
+
+
+@pytest.mark.parametrize("description, phrase", [("a red and white car", "can never match"),
+                                                  ("a red or not red car", "matches every car")])
+def test_description_that_selects_nothing_or_everything(base, description, phrase):
+    base["mission"]["eois"][0]["description"] = description
+    expect_error(base, "mission.eois[0].description", phrase)
 
 
 def test_description_of_second_eoi(base):
     base["mission"]["eois"][1]["description"] = "a thing"
-    expect_error(base, "mission.eois[1].description", "names no car attribute")
+    expect_error(base, "mission.eois[1].description", "unknown word")
 
 
 @pytest.mark.parametrize("description", ["a grey saloon", "a sport utility vehicle", "a red SUV", "A Red Suv",
-                                         "a navy crossover", "the one parked near the gray house"])
+                                         "a navy crossover", "a dark-coloured sedan", "the silver 4x4",
+                                         "a light blue sedan", "a car that is not dark"])
 def test_description_naming_an_attribute_is_accepted(base, description):
     base["mission"]["eois"][0]["description"] = description
     assert mission.parse_scenario(base).mission.eois[0].description == description
