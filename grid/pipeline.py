@@ -3,18 +3,22 @@
 A program that fails (validation, error, timeout, memory, wrong return type) is replaced by the
 offline synthesizer's program for the rest of the mission, and the fallback runs on the same frame
 with the tool results already computed, so no frame is lost.
+
+GRiD counts each EOI program's run-time health (frames, runs, failures by kind: `runs()`); a Grid
+made by `for_descriptions` hands it to the reasoner when it closes, which records it in the cache.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 
 from mission.descriptions import Description
 from mission.frame import Frame
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
+from reasoner.cache import ProgramRun
 from reasoner.program import Candidate, EOIQuery, Program, ProgramError
 from reasoner.reasoner import ProgramRecord, Reasoner
 from reasoner.sandbox import ExecResult, Sandbox
@@ -36,10 +40,25 @@ class EOIProgram:
     fallback: Program
     record: ProgramRecord | None = None
     failed: ProgramError | None = None
+    health: "ProgramCounts" = field(default_factory=lambda: ProgramCounts())
 
     @property
     def query(self) -> EOIQuery:
         return EOIQuery.from_description(self.eoi_id, self.description)
+
+
+@dataclass
+class ProgramCounts:
+    """Frames an EOI was processed on, how often its own program ran on them, and its failures by kind."""
+
+    frames: int = 0
+    ran: int = 0
+    failures: dict[str, int] = field(default_factory=dict)
+    last_error: str | None = None
+
+    def failure(self, error: ProgramError) -> None:
+        self.failures[error.kind] = self.failures.get(error.kind, 0) + 1
+        self.last_error = str(error)[:500]
 
 
 def known_distribution(labels: ScoredLabels | None, vocab: tuple[str, ...]) -> dict[str, float] | None:
@@ -53,11 +72,13 @@ def known_distribution(labels: ScoredLabels | None, vocab: tuple[str, ...]) -> d
 class Grid:
     """Runs the mission's EOI programs on frames; `process(frame)` gives the frame's observations."""
 
-    def __init__(self, sandbox: Sandbox, eois: Sequence[EOIProgram]) -> None:
+    def __init__(self, sandbox: Sandbox, eois: Sequence[EOIProgram],
+                 record_health: Callable[[Sequence[ProgramRun]], None] | None = None) -> None:
         if len({e.eoi_id for e in eois}) != len(eois):
             raise ValueError("EOI ids must be unique")
         self.sandbox = sandbox
         self.eois = {e.eoi_id: e for e in eois}
+        self._record_health = record_health
         programs = {}
         for e in eois:
             programs[self._key(e.eoi_id, e.program)] = e.program
@@ -68,6 +89,7 @@ class Grid:
             if err is not None:
                 log.warning("program for %s does not load (%s); using the fallback", e.eoi_id, err)
                 e.failed = err
+                e.health.failure(err)
             ferr = errors.get(self._key(e.eoi_id, e.fallback))
             if ferr is not None:
                 raise RuntimeError(f"the fallback program for {e.eoi_id} does not load: {ferr}")
@@ -88,7 +110,7 @@ class Grid:
             record = reasoner.program_for(text, eoi_id)
             fallback = synthesize(record.description, reasoner.tools)
             eois.append(EOIProgram(eoi_id, record.description, record.program, fallback, record))
-        return cls(sandbox, eois)
+        return cls(sandbox, eois, record_health=reasoner.record_health)
 
     def active(self, eoi_id: str) -> Program:
         """The program that runs for an EOI now (the fallback after a failure)."""
@@ -99,9 +121,23 @@ class Grid:
         """Forget tool state (tracks) before a new mission."""
         self.sandbox.reset()
 
+    def runs(self) -> list[ProgramRun]:
+        """Each EOI program's run-time health so far, under the program's cache key (EOIs without a record:
+        none)."""
+        return [ProgramRun(e.record.key, e.program.digest, e.health.frames, e.health.ran, dict(e.health.failures),
+                           e.health.last_error)
+                for e in self.eois.values() if e.record is not None]
+
     def close(self) -> None:
-        """Stop the sandbox (its worker process)."""
-        self.sandbox.close()
+        """Hand the programs' health to the reasoner (once), then stop the sandbox (its worker process)."""
+        record, self._record_health = self._record_health, None
+        try:
+            if record is not None and self.frames:
+                record(self.runs())
+        except Exception as exc:  # noqa: BLE001 - health is advice: never lose the mission's end over it
+            log.warning("program health not recorded: %s: %s", type(exc).__name__, exc)
+        finally:
+            self.sandbox.close()
 
     def __enter__(self) -> "Grid":
         return self
@@ -112,6 +148,7 @@ class Grid:
     def process(self, frame: Frame) -> FrameObservations:
         """Run every EOI's program on the frame; the merged observations, errors and timings."""
         t0 = time.perf_counter()
+        self.frames += 1
         ids = list(self.eois)
         jobs = [(self._key(i, self.active(i)), self.eois[i].query) for i in ids]
         results: dict[str, ExecResult] = dict(zip(ids, self.sandbox.run_frame(frame, jobs)))
@@ -119,6 +156,11 @@ class Grid:
         switched = []
         for i, r in list(results.items()):
             e = self.eois[i]
+            e.health.frames += 1
+            if self.active(i).digest == e.program.digest:  # its own program ran (the fallback may be the same)
+                e.health.ran += 1
+                if r.error is not None:
+                    e.health.failure(r.error)
             if r.error is not None and e.failed is None:
                 log.warning("program for %s failed on frame %d (%s); switching to the fallback", i, frame.index, r.error)
                 errors[i] = r.error

@@ -12,7 +12,7 @@ from typing import Any
 
 from mission.descriptions import DescriptionError
 from reasoner import ProgramCache, Reasoner, Sandbox, SandboxConfig
-from reasoner.cache import CacheEntry, read_exported
+from reasoner.cache import CacheEntry, ProgramHealth, read_exported
 from reasoner.clients import LLMSettings, make_client
 from reasoner.llm import LLMError
 from reasoner.program import EOIQuery, Program, ProgramError
@@ -90,6 +90,10 @@ def add_reason_parsers(sub: argparse._SubParsersAction) -> None:
     im.set_defaults(func=cmd_cache_import)
 
 
+#: The exit code after an interrupt (128 + SIGINT), as a shell reports it.
+EXIT_INTERRUPTED = 130
+
+
 def _error(msg: str) -> int:
     print(f"neusis: error: {msg}", file=sys.stderr)
     return 2
@@ -107,6 +111,9 @@ def cmd_reason(args: argparse.Namespace) -> int:
             record = reasoner.program_for(description)
     except (DescriptionError, LLMError, PromptError, ValueError, OSError) as exc:
         return _error(str(exc))
+    except KeyboardInterrupt:  # Ctrl-C or a stop while waiting for the LLM: said, and the usual exit code
+        print("neusis: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     d = record.description
     info: dict[str, Any] = {"description": d.text, "formula": d.formula_text, "template": d.template,
                             "params": d.params, "words_not_used": list(d.ignored), "key": record.key,
@@ -132,12 +139,22 @@ def _cache(args: argparse.Namespace) -> ProgramCache:
     return ProgramCache(args.cache_dir)
 
 
+def _health(h: ProgramHealth) -> str:
+    """A cached program's run-time health in a few words: frames, failures (by kind), quarantine."""
+    kinds = ",".join(f"{k}:{n}" for k, n in sorted(h.failures.items()))
+    failed = f"{h.failed} failed" + (f" ({kinds})" if kinds else "")
+    return f"{h.frames} frames, {failed}, lost {h.lost}" + (", QUARANTINED" if h.quarantined else "")
+
+
 def cmd_cache_list(args: argparse.Namespace) -> int:
     cache = _cache(args)
     entries = list(cache.entries())
     for e in entries:
-        print(f"{e.key}  {e.template:<22} {e.source:<11} {e.model:<28} {e.status:<6} {e.created}  {e.description!r}")
-    print(f"{len(entries)} program(s) in {cache.path}")
+        print(f"{e.key}  {e.template:<22} {e.source:<11} {e.model:<28} {e.status:<6} {e.created}  {e.description!r}"
+              f"  [{_health(e.health)}]")
+    quarantined = sum(e.health.quarantined for e in entries)
+    print(f"{len(entries)} program(s) in {cache.path}" + (f", {quarantined} quarantined (regenerated at their next "
+                                                          "mission)" if quarantined else ""))
     return 0
 
 
@@ -147,8 +164,9 @@ def cmd_cache_show(args: argparse.Namespace) -> int:
     except KeyError as exc:
         return _error(str(exc.args[0]))
     for k, v in e.to_json().items():
-        if k not in ("code", "format"):
+        if k not in ("code", "format", "health"):
             print(f"# {k}: {v}")
+    print(f"# health: {_health(e.health)}" + (f"; last error: {e.health.last_error}" if e.health.last_error else ""))
     print(e.code, end="")
     return 0
 
@@ -195,6 +213,8 @@ def cmd_cache_import(args: argparse.Namespace) -> int:
             old = cache.get(entry.key)
             changed = old is None or old.code != entry.code
             status = "edited" if changed else entry.status
-            cache.put(CacheEntry(**{**entry.__dict__, "status": status}))
+            # an edited program is a new one: its health starts afresh; an unchanged one keeps the cache's
+            health = ProgramHealth() if changed or old is None else old.health
+            cache.put(CacheEntry(**{**entry.__dict__, "status": status, "health": health}))
             print(f"{path.name}: {'accepted (edited)' if changed else 'unchanged'}")
     return 1 if rejected else 0

@@ -1,8 +1,13 @@
 """The program cache (diskcache): programs keyed by description shape, prompt, tool API and model.
 
 A corrupt cache directory is moved aside and rebuilt; a locked one is bypassed for the operation
-(a miss, or a program not stored); both warn. Location: the `--cache-dir` option, else the
+(a miss, or a program not stored); one that cannot be created or written (permissions, a read-only
+file system) is not used at all; each warns. Location: the `--cache-dir` option, else the
 `NEUSIS_CACHE_DIR` environment variable, else the `cache/` folder of the checkout.
+
+Each entry also keeps its program's run-time health, summed over the missions that ran it
+(`ProgramHealth`); a program that lost most of its frames is quarantined: the reasoner no longer
+serves it and asks for a new one.
 """
 
 from __future__ import annotations
@@ -15,7 +20,8 @@ import sqlite3
 import time
 import warnings
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass, replace
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -30,9 +36,91 @@ DEFAULT_CACHE_DIR = Path(__file__).resolve().parent.parent / "cache"
 ENV_VAR = "NEUSIS_CACHE_DIR"
 ENTRY_FORMAT = "neusis-program/1"
 
+#: A program is quarantined when it lost more than this fraction of its frames ...
+QUARANTINE_LOST_FRACTION = 0.5
+#: ... counted over at least this many frames (fewer are not evidence).
+QUARANTINE_MIN_FRAMES = 3
+
 
 class CacheWarning(UserWarning):
-    """The cache could not be used as asked (corrupt or locked) and the reasoner went on without it."""
+    """The cache could not be used as asked (corrupt, locked, not writable) and the reasoner went on without it."""
+
+
+@dataclass(frozen=True)
+class ProgramRun:
+    """How one program did for one EOI in one mission (what GRiD counted).
+
+    `frames`: frames on which the EOI was processed while this program was its choice; `ran`: those
+    on which the program itself ran (GRiD replaces a program by its fallback at its first failure, so
+    the frames after it are lost to the program without running it); `failures`: failed runs (and
+    a failure to load) by error kind."""
+
+    key: str
+    digest: str
+    frames: int = 0
+    ran: int = 0
+    failures: Mapping[str, int] = field(default_factory=dict)
+    last_error: str | None = None
+
+    @property
+    def failed(self) -> int:
+        return sum(self.failures.values())
+
+
+@dataclass(frozen=True)
+class ProgramHealth:
+    """A cached program's run-time health, summed over the missions that ran it.
+
+    A frame is lost when the program did not deliver on it: it failed, or it had been replaced by the
+    fallback after failing earlier. `quarantined` is set once `lost / frames` exceeds
+    `QUARANTINE_LOST_FRACTION` over at least `QUARANTINE_MIN_FRAMES` frames, and stays set."""
+
+    missions: int = 0
+    frames: int = 0
+    ran: int = 0
+    failures: dict[str, int] = field(default_factory=dict)
+    last_error: str | None = None
+    quarantined: bool = False
+
+    @property
+    def failed(self) -> int:
+        return sum(self.failures.values())
+
+    @property
+    def lost(self) -> int:
+        """Frames the program did not deliver (failed, or replaced after failing)."""
+        return min(self.frames, self.frames - self.ran + self.failed)
+
+    def add(self, runs: list[ProgramRun]) -> "ProgramHealth":
+        """The health after one more mission that ran the program (for one EOI or several)."""
+        failures = dict(self.failures)
+        for r in runs:
+            for kind, n in r.failures.items():
+                failures[kind] = failures.get(kind, 0) + n
+        last = next((r.last_error for r in reversed(runs) if r.last_error), self.last_error)
+        h = ProgramHealth(self.missions + 1, self.frames + sum(r.frames for r in runs),
+                          self.ran + sum(r.ran for r in runs), failures, last, self.quarantined)
+        return replace(h, quarantined=h.quarantined or h.should_quarantine())
+
+    def should_quarantine(self) -> bool:
+        return self.frames >= QUARANTINE_MIN_FRAMES and self.lost > QUARANTINE_LOST_FRACTION * self.frames
+
+    def summary(self) -> str:
+        """e.g. "lost 5 of 5 frames (timeout 1) in 1 mission(s)"."""
+        kinds = ", ".join(f"{k} {n}" for k, n in sorted(self.failures.items()))
+        return (f"lost {self.lost} of {self.frames} frames" + (f" ({kinds})" if kinds else "")
+                + f" in {self.missions} mission(s)")
+
+    @classmethod
+    def from_json(cls, data: Any) -> "ProgramHealth":
+        if not isinstance(data, dict):
+            raise TypeError(f"health must be an object, got {type(data).__name__}")
+        failures = data.get("failures", {})
+        if not isinstance(failures, dict):
+            raise TypeError("health.failures must be an object")
+        return cls(int(data.get("missions", 0)), int(data.get("frames", 0)), int(data.get("ran", 0)),
+                   {str(k): int(v) for k, v in failures.items()}, data.get("last_error"),
+                   bool(data.get("quarantined", False)))
 
 
 def cache_dir(option: str | Path | None = None) -> Path:
@@ -65,6 +153,13 @@ class CacheEntry:
     attempts: int
     status: Literal["valid", "edited"] = "valid"
     created: str = ""
+    health: ProgramHealth = field(default_factory=ProgramHealth)
+    """Run-time health; entries written before it was recorded load with an empty one."""
+
+    @property
+    def digest(self) -> str:
+        """The program's digest (as `Program.digest`)."""
+        return hashlib.sha256(self.code.encode()).hexdigest()[:16]
 
     def to_json(self) -> dict[str, Any]:
         return {"format": ENTRY_FORMAT, **asdict(self)}
@@ -74,7 +169,19 @@ class CacheEntry:
         if data.get("format") != ENTRY_FORMAT:
             raise ValueError(f"not a {ENTRY_FORMAT} entry (format {data.get('format')!r})")
         fields = {k: v for k, v in data.items() if k != "format"}
+        if "health" in fields:
+            fields["health"] = ProgramHealth.from_json(fields["health"])
         return cls(**fields)
+
+
+def _unusable(exc: sqlite3.OperationalError) -> str:
+    """Why sqlite could not use the cache, in words (locked, read-only, cannot open)."""
+    text = str(exc)
+    if "locked" in text:
+        return f"is locked by another process ({text})"
+    if "readonly" in text or "read-only" in text:
+        return f"is read-only ({text})"
+    return f"cannot be used ({text})"
 
 
 def now_iso() -> str:
@@ -99,41 +206,62 @@ class ProgramCache:
         try:
             self._cache = diskcache.Cache(str(self.path), timeout=self.timeout_s)
             len(self._cache)  # touches the database: a corrupt file fails here
-        except sqlite3.DatabaseError as exc:
-            if isinstance(exc, sqlite3.OperationalError) and "locked" in str(exc):
-                self._warn(f"program cache {self.path} is locked by another process ({exc}); going on without it")
-                self._cache = None
-                return
-            aside = self.path.with_name(f"programs.corrupt-{time.strftime('%Y%m%d-%H%M%S')}")
-            self._warn(f"program cache {self.path} is corrupt ({exc}); moved it to {aside} and started a new one")
-            if self._cache is not None:
-                self._cache.close()
-            self.path.rename(aside)
-            self._cache = diskcache.Cache(str(self.path), timeout=self.timeout_s)
         except diskcache.Timeout as exc:
-            self._warn(f"program cache {self.path} is locked ({exc}); going on without it")
-            self._cache = None
+            self._without(f"is locked ({exc})")
+        except sqlite3.OperationalError as exc:  # locked, read-only, cannot open: not corruption
+            self._without(_unusable(exc))
+        except sqlite3.DatabaseError as exc:  # "file is not a database", "malformed": corrupt
+            self._close_quietly()
+            self._move_aside_and_reopen(f"is corrupt ({exc})")
+        except OSError as exc:  # cannot create the folder or the database file
+            self._without(f"cannot be created or opened ({type(exc).__name__}: {exc})")
+
+    def _without(self, why: str) -> None:
+        """Go on without a cache, saying why."""
+        self._close_quietly()
+        self._warn(f"program cache {self.path} {why}; going on without a program cache")
+
+    def _close_quietly(self) -> None:
+        if self._cache is not None:
+            try:
+                self._cache.close()
+            except (sqlite3.Error, OSError):
+                pass
+        self._cache = None
+
+    def _move_aside_and_reopen(self, why: str) -> None:
+        """Move a corrupt cache aside and start a new one; without a cache when that is not possible."""
+        aside = self.path.with_name(f"programs.corrupt-{time.strftime('%Y%m%d-%H%M%S')}")
+        if not os.access(self.directory, os.W_OK | os.X_OK):
+            self._without(f"{why} and {self.directory} is not writable, so it cannot be moved aside")
+            return
+        try:
+            if self.path.exists():
+                self.path.rename(aside)
+            self._cache = diskcache.Cache(str(self.path), timeout=self.timeout_s)
+        except (OSError, sqlite3.Error, diskcache.Timeout) as exc:
+            self._without(f"{why}, and moving it aside to {aside} failed ({type(exc).__name__}: {exc})")
+            return
+        self._warn(f"program cache {self.path} {why}; moved it to {aside} and started a new one")
 
     def _guard(self, what: str, default: Any, op: Any) -> Any:
         if self._cache is None:
             return default
         try:
             return op(self._cache)
-        except (diskcache.Timeout, sqlite3.OperationalError) as exc:
+        except diskcache.Timeout as exc:
             self._warn(f"program cache {self.path}: {what} skipped, the cache is locked ({exc})")
             return default
-        except sqlite3.DatabaseError as exc:
-            self._warn(f"program cache {self.path}: {what} failed ({exc}); rebuilding it")
-            self._cache.close()
-            self._cache = None
-            self._open_fresh()
+        except sqlite3.OperationalError as exc:
+            self._warn(f"program cache {self.path}: {what} skipped, the cache {_unusable(exc)}")
             return default
-
-    def _open_fresh(self) -> None:
-        aside = self.path.with_name(f"programs.corrupt-{time.strftime('%Y%m%d-%H%M%S')}")
-        if self.path.exists():
-            self.path.rename(aside)
-        self._cache = diskcache.Cache(str(self.path), timeout=self.timeout_s)
+        except sqlite3.DatabaseError as exc:
+            self._close_quietly()
+            self._move_aside_and_reopen(f"failed its {what} ({exc})")
+            return default
+        except OSError as exc:  # a value file that cannot be written or read
+            self._warn(f"program cache {self.path}: {what} skipped ({type(exc).__name__}: {exc})")
+            return default
 
     @property
     def available(self) -> bool:
@@ -154,6 +282,27 @@ class ProgramCache:
         """Store an entry; False when the cache could not take it."""
         entry = entry if entry.created else replace(entry, created=now_iso())
         return bool(self._guard("store", False, lambda c: c.set(entry.key, json.dumps(entry.to_json())) or True))
+
+    def record_health(self, key: str, runs: list[ProgramRun]) -> CacheEntry | None:
+        """Add one mission's runs of the program under `key` to its health (one read-modify-write); runs of
+        another program (the entry was replaced meanwhile) are ignored. The updated entry, or None."""
+        def update(c: diskcache.Cache) -> CacheEntry | None:
+            with c.transact():
+                raw = c.get(key)
+                if raw is None:
+                    return None
+                try:
+                    entry = CacheEntry.from_json(json.loads(raw))
+                except (ValueError, TypeError):
+                    return None
+                mine = [r for r in runs if r.digest == entry.digest]
+                if not mine:
+                    return None
+                entry = replace(entry, health=entry.health.add(mine))
+                c.set(key, json.dumps(entry.to_json()))
+                return entry
+
+        return self._guard("health update", None, update) if runs else None
 
     def delete(self, key: str) -> bool:
         return bool(self._guard("delete", False, lambda c: c.delete(key)))

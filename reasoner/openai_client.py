@@ -1,10 +1,17 @@
-"""An LLMClient for any OpenAI-compatible chat-completions server (OpenAI, vLLM, llama.cpp, Ollama, ...)."""
+"""An LLMClient for any OpenAI-compatible chat-completions server (OpenAI, vLLM, llama.cpp, Ollama, ...).
+
+Every wait can be interrupted: the HTTP request runs in a helper thread while the calling thread
+waits for it in slices of `WAIT_SLICE_S` (so a KeyboardInterrupt raised in the calling thread, e.g.
+by a mission's stop, gets through at once), the whole request is bounded by `timeout_s` (plus
+`DEADLINE_GRACE_S`), whatever the server trickles, and retry back-offs sleep in the same slices.
+"""
 
 from __future__ import annotations
 
 import json
 import math
 import os
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -18,6 +25,11 @@ BASE_URL_ENV = "NEUSIS_LLM_BASE_URL"
 API_KEY_ENVS = ("NEUSIS_LLM_API_KEY", "OPENAI_API_KEY")
 OPENAI_DEFAULT_BASE_URL = "https://api.openai.com/v1"
 MAX_RETRY_AFTER_S = 30.0  # a server's Retry-After is honoured up to this many seconds
+#: Waits (for a reply, between retries) look up this often, so an interrupt gets through within it.
+WAIT_SLICE_S = 0.1
+#: A whole request may take `timeout_s` plus this before it counts as timed out (the SDK's own
+#: timeout bounds each connect and read, not the request).
+DEADLINE_GRACE_S = 1.0
 _PLACEHOLDER_KEY = "not-needed"  # local servers accept any key
 
 
@@ -58,10 +70,46 @@ class OpenAIConfig(BaseModel):
         )
 
 
-class OpenAIClient:
-    """Chat completions over the OpenAI SDK with its own bounded retries (timeout, connection, 429, 5xx)."""
+def interruptible_sleep(seconds: float) -> None:
+    """Sleep in slices of `WAIT_SLICE_S`, so that an interrupt raised in this thread is not held up."""
+    end = time.monotonic() + max(seconds, 0.0)
+    while (left := end - time.monotonic()) > 0:
+        time.sleep(min(left, WAIT_SLICE_S))
 
-    def __init__(self, config: OpenAIConfig, sleep: Callable[[float], None] = time.sleep) -> None:
+
+class _Deadline(Exception):
+    """The request did not finish within its deadline."""
+
+
+def call_with_deadline(fn: Callable[[], Any], deadline_s: float) -> Any:
+    """`fn()` in a helper thread, waited for in slices of `WAIT_SLICE_S`: its result or exception;
+    `_Deadline` when it runs past `deadline_s` (the thread is left to end on its own; it is a daemon)."""
+    box: dict[str, Any] = {}
+    done = threading.Event()
+
+    def run() -> None:
+        try:
+            box["value"] = fn()
+        except BaseException as exc:  # noqa: BLE001 - handed to the waiting thread, which re-raises it
+            box["error"] = exc
+        finally:
+            done.set()
+
+    threading.Thread(target=run, name="neusis-llm-request", daemon=True).start()
+    end = time.monotonic() + deadline_s
+    while not done.wait(WAIT_SLICE_S):
+        if time.monotonic() >= end:
+            raise _Deadline(f"no reply within {deadline_s:.1f} s")
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
+
+
+class OpenAIClient:
+    """Chat completions over the OpenAI SDK with its own bounded retries (timeout, connection, 429, 5xx).
+    `sleep` waits between retries (injectable for tests; by default in interruptible slices)."""
+
+    def __init__(self, config: OpenAIConfig, sleep: Callable[[float], None] = interruptible_sleep) -> None:
         self.config = config
         self._sleep = sleep
         self._base_url = config.resolved_base_url()
@@ -87,7 +135,8 @@ class OpenAIClient:
         }
         if self.config.seed is not None:
             kwargs["seed"] = self.config.seed
-        return self._client.chat.completions.create(**kwargs)
+        return call_with_deadline(lambda: self._client.chat.completions.create(**kwargs),
+                                  self.config.timeout_s + DEADLINE_GRACE_S)
 
     def complete(self, request: LLMRequest) -> Completion:
         """Send the request's messages; retry transient failures up to max_retries times, then raise LLMError."""
@@ -100,7 +149,7 @@ class OpenAIClient:
             attempts += 1
             try:
                 response = self._request(messages)
-            except (openai.APITimeoutError, openai.APIConnectionError, openai.RateLimitError) as exc:
+            except (openai.APITimeoutError, openai.APIConnectionError, openai.RateLimitError, _Deadline) as exc:
                 failure = exc
             except openai.APIStatusError as exc:
                 if exc.status_code < 500:
@@ -124,10 +173,10 @@ class OpenAIClient:
                 raise self._error(failure, attempts) from failure
             self._sleep(self._delay(attempts, failure))
 
-    def _error(self, exc: openai.APIError, attempts: int) -> LLMError:
-        """The LLMError for an SDK failure after `attempts` tries."""
+    def _error(self, exc: openai.APIError | _Deadline, attempts: int) -> LLMError:
+        """The LLMError for an SDK failure (or a request past its deadline) after `attempts` tries."""
         tries = f" (gave up after {attempts} attempts)" if attempts > 1 else ""
-        if isinstance(exc, openai.APITimeoutError):  # a subclass of APIConnectionError: test it first
+        if isinstance(exc, (openai.APITimeoutError, _Deadline)):  # a subclass of APIConnectionError: test it first
             return LLMError(
                 "timeout", f"{self._where()} did not answer within {self.config.timeout_s} s{tries}", attempts=attempts
             )

@@ -2,12 +2,17 @@
 
 The system template's placeholders are the program contract's prompt fields (`ProgramContract.prompt_fields`):
 the tool API, the entry function, the result type and every name a program may use.
+
+Feedback (a rejected program and why) is clipped to `FEEDBACK_CODE_CHARS` / `FEEDBACK_ERROR_CHARS`,
+and a conversation keeps only its last `FEEDBACK_ROUNDS` rounds, so no request grows without bound
+whatever the LLM answers.
 """
 
 from __future__ import annotations
 
 import hashlib
 import string
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +24,13 @@ from .llm import Message
 #: The folder of the shipped templates and few-shot examples.
 PROMPTS_DIR = Path(__file__).resolve().parent.parent / "prompts"
 SYSTEM, USER, EXAMPLES = "program_system.txt", "program_user.txt", "examples"
+#: At most this much of a rejected reply is sent back to the LLM (the validator's source limit: a
+#: longer program cannot pass anyway).
+FEEDBACK_CODE_CHARS = 20_000
+#: At most this much of the error that rejected it.
+FEEDBACK_ERROR_CHARS = 2_000
+#: A conversation keeps its first messages and the last this many (program, error) rounds.
+FEEDBACK_ROUNDS = 3
 _PLACEHOLDERS = {SYSTEM: set(PROGRAM_CONTRACT.prompt_fields()), USER: {"examples", "description", "formula", "template"}}
 
 
@@ -119,3 +131,33 @@ def extract_code(reply: str) -> str:
             end = body.find("```")
             return (body if end < 0 else body[:end]).strip("\n") + "\n"
     return reply.strip("\n") + "\n"
+
+
+def clip(text: str, limit: int) -> str:
+    """`text`, or its first `limit` characters and a note of how much was cut."""
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}\n[... {len(text) - limit} more characters not shown]"
+
+
+def feedback_round(reply: str, error: str) -> tuple[Message, Message]:
+    """A rejected reply (the assistant's turn, as it answered) and the error that rejected it, both clipped."""
+    return Message("assistant", clip(reply, FEEDBACK_CODE_CHARS)), Message("user", clip(error, FEEDBACK_ERROR_CHARS))
+
+
+def fenced(code: str) -> str:
+    """A program as an LLM would answer it."""
+    return "```python\n" + code.rstrip("\n") + "\n```"
+
+
+def conversation(first: Sequence[Message], rounds: Sequence[tuple[Message, Message]]) -> tuple[Message, ...]:
+    """The request's messages: the first ones, then the last `FEEDBACK_ROUNDS` feedback rounds."""
+    kept = list(rounds)[-FEEDBACK_ROUNDS:] if FEEDBACK_ROUNDS > 0 else []
+    return (*first, *(m for pair in kept for m in pair))
+
+
+def runtime_feedback(summary: str, last_error: str | None) -> str:
+    """What the LLM is told about a program that passed its checks but failed in missions."""
+    last = f" The last error was: {last_error}." if last_error else ""
+    return (f"This program passed validation and the trial run, but failed at run time in a mission: it {summary}."
+            f"{last} Write a different program that avoids this failure, and answer with the whole program.")
