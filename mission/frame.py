@@ -57,6 +57,17 @@ class CameraPose:
     position: np.ndarray
     rotation: np.ndarray
 
+    def __post_init__(self) -> None:
+        for name, shape in (("position", (3,)), ("rotation", (3, 3))):
+            a = np.array(getattr(self, name), dtype=np.float64)  # a copy: the caller's array stays the caller's
+            if a.shape != shape:
+                raise ValueError(f"camera {name} must be {shape}, got {a.shape}")
+            a.flags.writeable = False  # a frame's camera is shared by every program and tool that sees it
+            object.__setattr__(self, name, a)
+
+    def __reduce__(self) -> tuple[object, ...]:
+        return (CameraPose, (self.position, self.rotation))  # unpickled through __post_init__: read-only again
+
     @classmethod
     def from_angles(cls, x: float, y: float, z: float, yaw: float, pitch: float) -> "CameraPose":
         """A camera at (x, y, z) looking along yaw, tilted by pitch (rad; negative looks down)."""

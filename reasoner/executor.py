@@ -1,14 +1,19 @@
 """The restricted executor: validated programs compiled into the contract's globals, run on frames under a time budget.
 
-The time budget is a SIGALRM timer that stops a program between two bytecodes (deferred while a tool
-runs); its handler is installed only around a timed run and the previous one restored after, and only
-in the main thread (elsewhere programs run untimed). Tool results are shared between the programs of a
-frame; each program gets its own instance of every stateful tool.
+The time budget is a SIGALRM timer that stops a program between two bytecodes: in its own code, in
+its own instance of a stateful tool, or in code of its own that a tool runs (a generator it passed);
+inside a shared tool it waits for the tool to return (tool inputs are bounded, so that is soon). Its
+handler is installed only around a timed run and the previous one restored after, and only in the
+main thread (elsewhere programs run untimed). Tool results are shared between the programs of a
+frame, read-only (containers copied for each program); each program gets its own instance of every
+stateful tool. Every run executes the program's top level afresh, so nothing a program builds
+survives to its next run, and an `except` clause cannot catch a resource error (`RESOURCE_ERRORS`).
 """
 
 from __future__ import annotations
 
 import __future__
+import ast
 import dataclasses
 import gc
 import reprlib
@@ -18,8 +23,10 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from types import FunctionType
+from types import CodeType, FunctionType
 from typing import Any
+
+import numpy as np
 
 from mission.frame import Frame
 from tools.types import Detection
@@ -27,12 +34,18 @@ from tools.types import Detection
 from .contract import ProgramContract, ToolError
 from .doubles import contract_doubles, trial_frame
 from .program import Candidate, EOIQuery, Program, ProgramError
-from .sandbox_config import (ALARM_REPEAT_S, MAX_MESSAGE_CHARS, MAX_PRINT_CHARS, MESSAGE_REPR_LIMITS, WARM_UP_FRAME,
-                             SandboxConfig)
+from .sandbox_config import (ALARM_REPEAT_S, MAX_MESSAGE_CHARS, MAX_POINT_SAMPLES, MAX_PRINT_CHARS, MAX_TOOL_ITEMS,
+                             MESSAGE_REPR_LIMITS, WARM_UP_FRAME, SandboxConfig)
 from .validate import validate_program
 
 #: Tools that keep state across frames: each program gets its own instance (its own tracker).
 STATEFUL_TOOLS = ("track",)
+#: Errors a program's `except` clause never keeps: the run ends with them (memory, runtime).
+RESOURCE_ERRORS = (MemoryError, RecursionError)
+#: The global name of `_resource_guard` in a program's globals (a name programs cannot write).
+GUARD_NAME = "_resource_guard"
+#: The filename prefix of a program's code objects (tracebacks, and telling program code from tool code).
+PROGRAM_FILE = "<program "
 
 
 class SandboxTimeout(BaseException):
@@ -66,9 +79,18 @@ class ExecResult:
         return self.error is None
 
 
+@dataclass(frozen=True)
+class CompiledProgram:
+    """A validated program's code (except clauses guarded), its entry function's name and the tools it sees."""
+
+    code: CodeType
+    entry: str
+    tools: dict[str, Callable[..., Any]]
+
+
 @dataclass
 class _State:
-    in_tool: int = 0
+    in_tool: int = 0  # shared tools running (the timer waits for them)
     armed: bool = False
     expired: bool = False
     memo: dict[Any, Any] = field(default_factory=dict)
@@ -87,9 +109,63 @@ def _key(value: Any) -> Any:
     return ("id", id(value))
 
 
-def _fresh_container(value: Any) -> Any:
-    """A tool result as a program receives it: lists are copied, so one program cannot change another's."""
-    return list(value) if isinstance(value, list) else value
+def _frozen(value: Any) -> Any:
+    """A tool result as the frame's memo keeps it: arrays become read-only views (shared, never written)."""
+    if isinstance(value, np.ndarray):
+        view = value.view()
+        view.flags.writeable = False
+        return view
+    if isinstance(value, list):
+        return [_frozen(v) for v in value]
+    if isinstance(value, tuple):
+        return tuple(_frozen(v) for v in value)
+    if isinstance(value, dict):
+        return {k: _frozen(v) for k, v in value.items()}
+    return value
+
+
+def _handout(value: Any) -> Any:
+    """A memoised result as a program receives it: containers are copied, so one program cannot change another's."""
+    if isinstance(value, list):
+        return [_handout(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _handout(v) for k, v in value.items()}
+    return value
+
+
+def _check_tool_inputs(name: str, args: tuple[Any, ...], kwargs: dict[str, Any]) -> None:
+    """Refuse a tool call whose list arguments are longer than MAX_TOOL_ITEMS (a shared tool's time is bounded by its inputs)."""
+    for value in (*args, *kwargs.values()):
+        if isinstance(value, (list, tuple, set, frozenset, dict)) and len(value) > MAX_TOOL_ITEMS:
+            raise ToolError(f"{name}: at most {MAX_TOOL_ITEMS} items per argument, got {len(value)}")
+
+
+def _resource_guard() -> None:
+    """Injected first into every `except` clause of a program: re-raise a resource error it would have caught."""
+    exc = sys.exc_info()[1]
+    if isinstance(exc, RESOURCE_ERRORS):
+        raise exc
+
+
+class _GuardHandlers(ast.NodeTransformer):
+    """Prepend `_resource_guard()` to every except clause (after validation: programs cannot name it)."""
+
+    def visit_ExceptHandler(self, node: ast.ExceptHandler) -> ast.ExceptHandler:
+        self.generic_visit(node)
+        call = ast.Expr(ast.Call(ast.Name(GUARD_NAME, ast.Load()), [], []))
+        node.body.insert(0, ast.copy_location(call, node))
+        return node
+
+
+def _result_problem(value: list[Any], max_candidates: int) -> str | None:
+    """Why a program's result is over the limits at the boundary (candidates, depth samples), or None."""
+    if len(value) > max_candidates:
+        return f"the program returned {len(value)} candidates (at most {max_candidates})"
+    for c in value:
+        samples = c.point.samples
+        if samples is not None and len(samples) > MAX_POINT_SAMPLES:
+            return f"a candidate's point carries {len(samples)} depth samples (at most {MAX_POINT_SAMPLES})"
+    return None
 
 
 def error_message(exc: BaseException) -> str:
@@ -119,7 +195,7 @@ def _line(key: str) -> int | None:
     tb = sys.exc_info()[2]
     line = None
     while tb is not None:
-        if tb.tb_frame.f_code.co_filename == f"<program {key}>":
+        if tb.tb_frame.f_code.co_filename == f"{PROGRAM_FILE}{key}>":
             line = tb.tb_lineno
         tb = tb.tb_next
     return line
@@ -139,7 +215,7 @@ class Executor:
         doubles = {**tools, **contract_doubles(contract.tools)}
         self._doubles = {name: self._wrap(name, impl, "trial") for name, impl in doubles.items()}
         self._own: dict[str, dict[str, Callable[..., Any]]] = {}  # program key -> its own stateful tools
-        self.programs: dict[str, FunctionType] = {}
+        self.programs: dict[str, CompiledProgram] = {}
 
     # ----------------------------------------------------------------------------------- tools
     def _wrap(self, name: str, impl: Callable[..., Any], scope: str = "") -> Callable[..., Any]:
@@ -154,17 +230,19 @@ class Executor:
             if hit is not None:
                 if state.calls is not None:
                     state.calls.append(ToolCall(name, args, hit[0], 0.0, True, dict(kwargs)))
-                return _fresh_container(hit[0])
+                return _handout(hit[0])
             if stateful and scope in state.tracked:
                 raise ToolError(f"{name} was already called in this frame with other detections; call it once per frame")
-            state.in_tool += 1
+            _check_tool_inputs(name, args, kwargs)
+            shared = not (stateful and scope)  # a program's own tool may be stopped inside: only its state suffers
+            state.in_tool += shared
             t0 = time.perf_counter()
             try:
-                out = impl(*args, **kwargs)
+                out = _frozen(impl(*args, **kwargs))
             except (ValueError, TypeError, KeyError, IndexError) as exc:
                 raise ToolError(f"{name}: {exc}") from None
             finally:
-                state.in_tool -= 1
+                state.in_tool -= shared
             if state.expired:
                 raise SandboxTimeout()
             state.memo[key] = (out, args, kwargs)  # the arguments stay alive: their ids stay unique
@@ -172,7 +250,7 @@ class Executor:
                 state.calls.append(ToolCall(name, args, out, time.perf_counter() - t0, False, dict(kwargs)))
             if stateful:
                 state.tracked[scope] = key
-            return _fresh_container(out)
+            return _handout(out)
 
         call.__name__ = name
         call.__qualname__ = name
@@ -190,8 +268,9 @@ class Executor:
     def _on_alarm(self, signum: int, frame: Any) -> None:
         if not self.state.armed:
             return  # an alarm still pending after the run was disarmed
-        if self.state.in_tool:
-            self.state.expired = True
+        in_program = frame is not None and frame.f_code.co_filename.startswith(PROGRAM_FILE)
+        if self.state.in_tool and not in_program:
+            self.state.expired = True  # a shared tool is running: stop the program when it returns
             return
         raise SandboxTimeout()
 
@@ -208,35 +287,42 @@ class Executor:
                     tools[name] = self._wrap(name, own[name], key)
         return tools
 
-    def compile(self, key: str, program: Program, doubles: bool = False) -> FunctionType | ProgramError:
-        """Validate and define a program; its entry function, or the error."""
+    def compile(self, key: str, program: Program, doubles: bool = False) -> CompiledProgram | ProgramError:
+        """Validate and compile a program, and define it once to check its entry function; the compiled
+        program, or the error."""
         tools = self._doubles if doubles else self._tools_for(key)
         checked = validate_program(program.code, tools, program.entry, self.contract)
         if isinstance(checked, ProgramError):
             return checked
-        g = self.contract.program_globals(tools, _captured_print(self.state, self.config.max_print_lines))
+        tree = ast.fix_missing_locations(_GuardHandlers().visit(checked.tree))
         try:
             # annotations stay strings (never evaluated); nothing is inherited from this module
-            code = compile(checked.tree, f"<program {key}>", "exec", flags=__future__.annotations.compiler_flag,
+            code = compile(tree, f"{PROGRAM_FILE}{key}>", "exec", flags=__future__.annotations.compiler_flag,
                            dont_inherit=True)
-            result = self._timed(lambda: exec(code, g), key)  # the top level only defines functions and constants
         except SyntaxError as exc:
             return ProgramError("syntax", "SyntaxError", exc.msg or "invalid syntax", exc.lineno)
         except (RecursionError, MemoryError, ValueError) as exc:
             return ProgramError("syntax", type(exc).__name__, "the program cannot be compiled (too deeply nested?)")
-        if isinstance(result, ProgramError):
-            return result
-        func = g.get(program.entry)
+        compiled = CompiledProgram(code, program.entry, tools)
+        func = self._timed(lambda: self._define(compiled), key)
+        return func if isinstance(func, ProgramError) else compiled
+
+    def _define(self, compiled: CompiledProgram) -> FunctionType | ProgramError:
+        """Run the program's top level (functions and constants only) in fresh globals; its entry function."""
+        g = self.contract.program_globals(compiled.tools, _captured_print(self.state, self.config.max_print_lines))
+        g[GUARD_NAME] = _resource_guard
+        exec(compiled.code, g)
+        func = g.get(compiled.entry)
         if not isinstance(func, FunctionType):
-            return ProgramError("validation", "ValidationError", f"'{program.entry}' is not a function")
+            return ProgramError("validation", "ValidationError", f"'{compiled.entry}' is not a function")
         return func
 
     def load(self, key: str, program: Program) -> ProgramError | None:
         """Compile a program for later runs under `key`."""
-        func = self.compile(key, program)
-        if isinstance(func, ProgramError):
-            return func
-        self.programs[key] = func
+        compiled = self.compile(key, program)
+        if isinstance(compiled, ProgramError):
+            return compiled
+        self.programs[key] = compiled
         return None
 
     def _timed(self, body: Callable[[], Any], key: str) -> Any:
@@ -274,11 +360,16 @@ class Executor:
             if timed:
                 signal.signal(signal.SIGALRM, previous if previous is not None else signal.SIG_DFL)
 
-    def _run(self, func: FunctionType, key: str, frame: Frame, query: EOIQuery) -> ExecResult:
+    def _run(self, compiled: CompiledProgram, key: str, frame: Frame, query: EOIQuery) -> ExecResult:
         self.state.prints = []
         self.state.calls = [] if self.config.trace else None
+
+        def body() -> Any:
+            func = self._define(compiled)  # afresh: no state survives from the program's last run
+            return func if isinstance(func, ProgramError) else func(frame, query)
+
         t0 = time.perf_counter()
-        value = self._timed(lambda: func(frame, query), key)
+        value = self._timed(body, key)
         seconds = time.perf_counter() - t0
         prints = tuple(self.state.prints)
         calls = tuple(self.state.calls or ())
@@ -292,9 +383,9 @@ class Executor:
             return ExecResult(error=ProgramError("return_type", "TypeError",
                                                  f"the program must return a list of {result.__name__}, got {what}"),
                               seconds=seconds, prints=prints, calls=calls)
-        if len(value) > self.config.max_candidates:
-            return ExecResult(error=ProgramError("return_type", "ValueError", f"the program returned {len(value)} "
-                                                 f"candidates (at most {self.config.max_candidates})"),
+        problem = _result_problem(value, self.config.max_candidates)
+        if problem is not None:
+            return ExecResult(error=ProgramError("return_type", "ValueError", problem),
                               seconds=seconds, prints=prints, calls=calls)
         return ExecResult(tuple(value), None, seconds, prints, calls)
 
@@ -307,23 +398,23 @@ class Executor:
 
     def run(self, key: str, frame: Frame, query: EOIQuery) -> ExecResult:
         """Run a loaded program on a frame (tool results shared with the frame's other runs)."""
-        func = self.programs.get(key)
-        if func is None:
+        compiled = self.programs.get(key)
+        if compiled is None:
             raise KeyError(f"no program loaded under {key!r}")
         if frame is not self.state.full_frame:
             self.begin_frame(frame)
-        return self._run(func, key, self.state.program_frame, query)
+        return self._run(compiled, key, self.state.program_frame, query)
 
     def trial(self, program: Program, query: EOIQuery) -> ExecResult:
         """Compile and run a program once against the contract doubles on a synthetic frame."""
-        func = self.compile("trial", program, doubles=True)
-        if isinstance(func, ProgramError):
-            return ExecResult(error=func)
+        compiled = self.compile("trial", program, doubles=True)
+        if isinstance(compiled, ProgramError):
+            return ExecResult(error=compiled)
         st = self.state
         saved = (st.memo, st.tracked, st.full_frame, st.program_frame)
         self.begin_frame()
         try:
-            return self._run(func, "trial", trial_frame(), query)
+            return self._run(compiled, "trial", trial_frame(), query)
         finally:
             st.memo, st.tracked, st.full_frame, st.program_frame = saved
 

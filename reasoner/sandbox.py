@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from mission.frame import Frame
 from tools.toolkit import ToolConfig, ToolResources
 
+from .confine import Confinement
 from .contract import ToolError
 from .executor import ExecResult, Executor
 from .framebuffer import readonly
@@ -59,6 +60,16 @@ class Sandbox:
     def restarts(self) -> int:
         """How many times the worker was killed or found dead and replaced."""
         return self._worker.restarts if self._worker is not None else 0
+
+    @property
+    def restart_reasons(self) -> tuple[str, ...]:
+        """Why each restart happened, in order."""
+        return tuple(self._worker.restart_reasons) if self._worker is not None else ()
+
+    @property
+    def confinement(self) -> Confinement | None:
+        """What the current worker gave up at start-up (None before it started, or without a worker)."""
+        return self._worker.confinement if self._worker is not None else None
 
     @property
     def worker_pid(self) -> int | None:

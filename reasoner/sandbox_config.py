@@ -15,10 +15,12 @@ class SandboxConfig(BaseModel):
     isolation: Literal["process", "none"] = Field("process", description="worker process, or this process (no memory cap)")
     time_budget_ms: float = Field(1000.0, gt=0, description="per program and frame, tool time included")
     memory_budget_mb: float = Field(1024.0, gt=0, description="growth of the worker's address space allowed")
-    hard_timeout_s: float = Field(5.0, gt=0, description="grace after the budgets before the worker is killed")
+    hard_timeout_s: float = Field(1.0, gt=0, description="grace after the time budget before the worker is killed")
     max_print_lines: int = Field(50, ge=0, description="captured print lines kept per run")
-    max_candidates: int = Field(500, ge=1, description="a program returning more is an error")
+    max_candidates: int = Field(100, ge=1, description="a program returning more in one frame is an error")
     trace: bool = Field(False, description="record every tool call and its result in ExecResult.calls (debugging)")
+    confine: bool = Field(True, description="the worker gives up writing files, sockets and new processes "
+                                           "(seccomp) where the kernel allows; README, 'The sandbox'")
 
 
 # ------------------------------------------------------------------------------ the executor
@@ -31,6 +33,16 @@ MAX_PRINT_CHARS = 500
 MAX_MESSAGE_CHARS = 500
 #: `reprlib` limits for the arguments of an exception whose message is not one string.
 MESSAGE_REPR_LIMITS = {"maxstring": 300, "maxother": 200, "maxlist": 6, "maxtuple": 6, "maxdict": 6, "maxlevel": 3}
+#: Items a list (tuple, set, dict) argument of a tool call may hold: a shared tool's time is bounded by its inputs.
+MAX_TOOL_ITEMS = 256
+#: Depth samples a returned candidate's point may carry (the projection tools keep 256).
+MAX_POINT_SAMPLES = 1024
+#: Bytes of one pickled answer from the worker (a result, in practice); larger is that program's error.
+MAX_RESULT_BYTES = 2 * 2**20
+#: The same with `trace` on (tool calls carry frames and their results).
+MAX_TRACE_BYTES = 512 * 2**20
+#: After a frame, a worker whose address space stays this fraction of the memory budget above its start is replaced.
+MEMORY_HIGH_FRACTION = 0.5
 #: Timed steps of a trial run (compiling the program, then one run), each under the time budget.
 TRIAL_STEPS = 2
 
@@ -51,5 +63,5 @@ RESET_TIMEOUT_S = 30.0
 STOP_GRACE_S = 2.0
 #: Seconds to wait for a killed worker to be reaped.
 KILL_WAIT_S = 5.0
-#: Seconds to wait, after a worker fell silent, before telling a dead worker from a stuck one.
-DEATH_CHECK_S = 0.05
+#: Bytes the parent accepts beyond MAX_RESULT_BYTES (the message's head); more means the worker did not check.
+WIRE_SLACK_BYTES = 64 * 2**10

@@ -1,13 +1,17 @@
 """The sandbox worker process, `python -m reasoner.worker SOCKET` (started by `Sandbox`): build the tools, cap memory, serve.
 
 It connects back to the parent over an authenticated Unix socket (the key comes in the environment),
-receives the tool configuration, builds and warms up the executor, caps its own address space
-(`RLIMIT_AS`: its size after start-up plus the memory budget), then answers requests until told to
+receives the tool configuration, builds and warms up the executor, drops the current directory from
+its import path, caps its own address space (`RLIMIT_AS`: its size after start-up plus the memory
+budget), gives up what it does not need (`reasoner.confine`), then answers requests until told to
 stop or the parent goes away. A program never takes it down: every failure is sent back as an error.
+Answers are pickled by `reasoner.wire` (allow-listed globals, bounded size). After a frame whose
+programs left the worker's memory high, it asks the parent to replace it.
 """
 
 from __future__ import annotations
 
+import gc
 import os
 import pickle
 import resource
@@ -19,33 +23,51 @@ from typing import Any
 
 from mission.frame import Frame
 
+from . import wire
+from .confine import confine
 from .executor import ExecResult, error_message
 from .framebuffer import FrameReader
 from .program import ProgramError
-from .sandbox_config import KEY_ENV
+from .sandbox_config import KEY_ENV, MAX_MESSAGE_CHARS, MAX_RESULT_BYTES, MAX_TRACE_BYTES, MEMORY_HIGH_FRACTION
 from .sandbox_tools import build_executor
 
 
+_PAGE = os.sysconf("SC_PAGE_SIZE")
+
+
 def _vm_size_bytes() -> int:
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmSize:"):
-                return int(line.split()[1]) * 1024
-    return 0
+    """This process's address-space size (what RLIMIT_AS counts), from /proc/self/statm."""
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[0]) * _PAGE
 
 
 def _crash(exc: BaseException) -> ExecResult:
     return ExecResult(error=ProgramError("crash", type(exc).__name__, error_message(exc)))
 
 
-def _send_result(conn: Connection, head: tuple[Any, ...], res: ExecResult) -> None:
-    """Send a result; one that cannot be pickled (a program put odd objects in it) becomes an error."""
+def _send(conn: Connection, message: tuple[Any, ...], max_bytes: int) -> None:
+    conn.send_bytes(wire.dumps(message, max_bytes))
+
+
+def _send_result(conn: Connection, head: tuple[Any, ...], res: ExecResult, max_bytes: int) -> None:
+    """Send a result; one that may not cross (odd objects, too large) or that the memory cap stops becomes an error."""
     try:
-        conn.send((*head, res))
-    except (TypeError, AttributeError, ValueError, RecursionError, pickle.PicklingError) as exc:
-        conn.send((*head, ExecResult(error=ProgramError("return_type", type(exc).__name__,
-                                                        f"the program's result cannot be sent back: {error_message(exc)}"),
-                                     seconds=res.seconds, prints=res.prints)))
+        _send(conn, (*head, res), max_bytes)
+        return
+    except MemoryError:
+        gc.collect()
+        error = ProgramError("memory", "MemoryError", "the program's result could not be sent back within the "
+                             "memory budget")
+    except (wire.WireError, TypeError, AttributeError, ValueError, RecursionError, pickle.PicklingError) as exc:
+        error = ProgramError("return_type", type(exc).__name__,
+                             f"the program's result cannot be sent back: {error_message(exc)}")
+    _send(conn, (*head, ExecResult(error=error, seconds=res.seconds, prints=res.prints)), max_bytes)
+
+
+def _without_cwd() -> None:
+    """Drop the current directory from the import path (a name a program makes pickle look up stays unresolved)."""
+    cwd = os.path.realpath(os.getcwd())
+    sys.path[:] = [p for p in sys.path if p and os.path.realpath(p) != cwd]
 
 
 def worker_main(conn: Connection) -> None:
@@ -56,12 +78,17 @@ def worker_main(conn: Connection) -> None:
         tools, resources, config, frames_path = conn.recv()
         ex = build_executor(tools, resources, config)
         ex.warm_up()  # start the tools' threads and pools before the cap
-        limit = _vm_size_bytes() + int(config.memory_budget_mb * 2**20)
-        resource.setrlimit(resource.RLIMIT_AS, (limit, resource.getrlimit(resource.RLIMIT_AS)[1]))
+        _without_cwd()
+        base = _vm_size_bytes()
+        budget = int(config.memory_budget_mb * 2**20)
+        resource.setrlimit(resource.RLIMIT_AS, (base + budget, base + budget))  # the hard limit too: never raised
+        confinement = confine(config.confine)
+        max_bytes = MAX_TRACE_BYTES if config.trace else MAX_RESULT_BYTES
     except BaseException as exc:  # noqa: BLE001
-        conn.send(("failed", f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=5)}"))
+        _send(conn, ("failed", f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=5)}"[:MAX_MESSAGE_CHARS * 8]),
+              MAX_RESULT_BYTES)
         return
-    conn.send(("ready", os.getpid()))
+    _send(conn, ("ready", (os.getpid(), confinement)), max_bytes)
     last: Frame | None = None
     while True:
         try:
@@ -78,7 +105,7 @@ def worker_main(conn: Connection) -> None:
                     loaded[k] = ex.load(k, p)
                 except Exception as exc:  # noqa: BLE001 - a program must never take the worker down
                     loaded[k] = ProgramError("crash", type(exc).__name__, error_message(exc))
-            conn.send(("loaded", loaded))
+            _send(conn, ("loaded", loaded), max_bytes)
         elif op == "frame":
             _, sent, jobs = msg
             if sent is None:  # more jobs on the last frame: its tool results are reused
@@ -94,17 +121,30 @@ def worker_main(conn: Connection) -> None:
                     res = ex.run(key, frame, query)
                 except Exception as exc:  # noqa: BLE001
                     res = _crash(exc)
-                _send_result(conn, ("result", i), res)
-            conn.send(("done", None))
+                _send_result(conn, ("result", i), res, max_bytes)
+            _send(conn, ("done", _memory_left_high(base, budget)), max_bytes)
         elif op == "trial":
             try:
                 res = ex.trial(msg[1], msg[2])
             except Exception as exc:  # noqa: BLE001
                 res = _crash(exc)
-            _send_result(conn, ("trial",), res)
+            _send_result(conn, ("trial",), res, max_bytes)
         elif op == "reset":
             ex.reset()
-            conn.send(("reset", None))
+            _send(conn, ("reset", None), max_bytes)
+
+
+def _memory_left_high(base: int, budget: int) -> str | None:
+    """Why this worker should be replaced after a frame (its memory stayed high), or None."""
+    grown = _vm_size_bytes() - base
+    if grown <= MEMORY_HIGH_FRACTION * budget:
+        return None
+    gc.collect()
+    grown = _vm_size_bytes() - base
+    if grown <= MEMORY_HIGH_FRACTION * budget:
+        return None
+    return (f"the worker's memory stayed {grown / 2**20:.0f} MB above its start after the frame "
+            f"(more than {MEMORY_HIGH_FRACTION:.0%} of the {budget / 2**20:.0f} MB budget)")
 
 
 def main() -> None:

@@ -1,19 +1,24 @@
 """The sandbox worker seen from the parent: started on demand, asked over a socket, killed and restarted when it fails.
 
 A worker is started at the first request, over an authenticated Unix socket (not a `multiprocessing`
-spawn, which re-imports the caller's `__main__`). It is killed when it overruns a request by the
-config's `hard_timeout_s` and restarted, with the programs loaded so far, at the next request; a
-worker that died between requests is restarted too. Each kill or death counts in `restarts`.
+spawn, which re-imports the caller's `__main__`), with `python -P` (the current directory is not put
+on its import path). It is killed when it overruns a request by the config's `hard_timeout_s` and
+restarted, with the programs loaded so far, at the next request; a worker that died between
+requests, or that asked to be replaced after a frame (its memory stayed high), is restarted too.
+Each kill, death or replacement counts in `restarts`, with its reason in `restart_reasons`. Answers
+are read with `reasoner.wire.loads` (allow-listed globals only, bounded size).
 """
 
 from __future__ import annotations
 
+import logging
 import os
+import pickle
 import secrets
+import signal
 import subprocess
 import sys
 import tempfile
-import time
 from collections.abc import Sequence
 from multiprocessing.connection import Connection, Listener
 from typing import Any
@@ -21,11 +26,16 @@ from typing import Any
 from mission.frame import Frame
 from tools.toolkit import ToolConfig, ToolResources
 
+from . import wire
+from .confine import Confinement
 from .executor import ExecResult
 from .framebuffer import FrameWriter
 from .program import EOIQuery, Program, ProgramError
-from .sandbox_config import (DEATH_CHECK_S, KEY_ENV, KILL_WAIT_S, RELOAD_TIMEOUT_S, RESET_TIMEOUT_S, STOP_GRACE_S,
-                             TRIAL_STEPS, WORKER_START_TIMEOUT_S, SandboxConfig)
+from .sandbox_config import (KEY_ENV, KILL_WAIT_S, MAX_RESULT_BYTES, MAX_TRACE_BYTES, RELOAD_TIMEOUT_S,
+                             RESET_TIMEOUT_S, STOP_GRACE_S, TRIAL_STEPS, WIRE_SLACK_BYTES, WORKER_START_TIMEOUT_S,
+                             SandboxConfig)
+
+log = logging.getLogger("neusis.sandbox")
 
 #: The worker's module, run as `python -m` (not imported here: runpy would then execute it twice).
 WORKER_MODULE = f"{__package__}.worker"
@@ -44,6 +54,8 @@ class WorkerProcess:
         self.config = config
         self.programs: dict[str, Program] = {}  # loaded into every new worker
         self.restarts = 0
+        self.restart_reasons: list[str] = []
+        self.confinement: Confinement | None = None  # what the current worker gave up (see reasoner.confine)
         self._proc: subprocess.Popen[bytes] | None = None
         self._conn: Connection | None = None
         self._frames: FrameWriter | None = None
@@ -59,7 +71,7 @@ class WorkerProcess:
                 path = os.pathsep.join(p for p in sys.path if p)
                 env = {"OMP_WAIT_POLICY": "PASSIVE",  # idle OpenMP threads must not spin on cores the parent needs
                        **os.environ, KEY_ENV: key.hex(), "PYTHONPATH": path}
-                self._proc = subprocess.Popen([sys.executable, "-m", WORKER_MODULE, address], env=env,
+                self._proc = subprocess.Popen([sys.executable, "-P", "-m", WORKER_MODULE, address], env=env,
                                               stdin=subprocess.DEVNULL)
                 listener._listener._socket.settimeout(WORKER_START_TIMEOUT_S)  # type: ignore[attr-defined]
                 try:
@@ -75,13 +87,14 @@ class WorkerProcess:
             self._kill()
             raise SandboxError(f"the sandbox worker did not start within {WORKER_START_TIMEOUT_S:g} s")
         try:
-            status, info = parent.recv()
+            status, info = self._recv(parent)
         except EOFError:
             self._kill()
             raise SandboxError("the sandbox worker died while starting") from None
         if status != "ready":
             self._kill()
             raise SandboxError(f"the sandbox worker could not build the tools: {info}")
+        self.confinement = info[1]
         if self.programs:
             self._request(("load", dict(self.programs)), RELOAD_TIMEOUT_S)
 
@@ -98,10 +111,35 @@ class WorkerProcess:
             self._conn.close()
         self._proc, self._conn = None, None
 
-    def _lost(self) -> None:
+    def _exit_reason(self) -> str:
+        """How the worker ended, once it has (waiting up to KILL_WAIT_S for it to be reaped)."""
+        if self._proc is None:
+            return "it is gone"
+        try:
+            code = self._proc.wait(KILL_WAIT_S)
+        except subprocess.TimeoutExpired:
+            return "it closed its connection"
+        if code < 0:
+            name = signal.Signals(-code).name
+            return f"killed by {name}" + (" (the system's out-of-memory killer?)" if name == "SIGKILL" else "")
+        return f"it exited with status {code}"
+
+    def _lost(self, reason: str = "") -> None:
         """Kill the worker after a failed request; the next request starts a new one."""
         self._kill()
         self.restarts += 1
+        self.restart_reasons.append(reason or "the worker failed a request")
+
+    def _recv(self, conn: Connection) -> Any:
+        """One answer from the worker, through the wire's allow-list; EOFError when it is gone or misbehaves."""
+        try:
+            data = conn.recv_bytes(MAX_TRACE_BYTES if self.config.trace else MAX_RESULT_BYTES + WIRE_SLACK_BYTES)
+        except OSError as exc:  # an answer over the limit: the worker did not check it, so it is not trusted
+            raise EOFError(f"the worker's answer was refused: {exc}") from None
+        try:
+            return wire.loads(data)
+        except (wire.WireError, pickle.UnpicklingError, EOFError, AttributeError, TypeError, ValueError) as exc:
+            raise EOFError(f"the worker's answer was refused: {exc}") from None
 
     def _ensure(self) -> Connection:
         if self._conn is None or not self._alive():
@@ -119,13 +157,14 @@ class WorkerProcess:
             self._lost()
             raise SandboxError("the sandbox worker died") from None
         if not conn.poll(timeout_s):
-            self._lost()
+            self._lost(f"no answer within {timeout_s:g} s")
             raise TimeoutError(f"the sandbox worker did not answer within {timeout_s:g} s")
         try:
-            return conn.recv()[1]
+            return self._recv(conn)[1]
         except EOFError:
-            self._lost()
-            raise SandboxError("the sandbox worker died") from None
+            reason = self._exit_reason()
+            self._lost(f"died: {reason}")
+            raise SandboxError(f"the sandbox worker died ({reason})") from None
 
     def close(self) -> None:
         """Stop the worker."""
@@ -204,26 +243,32 @@ class WorkerProcess:
             limit = self._run_limit_s
             done = False
             while not done:
-                alive = conn.poll(limit)
+                answered = conn.poll(limit)  # True also when the worker closed the connection (died)
                 try:
-                    kind, i, *rest = conn.recv() if alive else (None, None)
+                    kind, i, *rest = self._recv(conn) if answered else (None, None)
                 except EOFError:
-                    alive, kind = False, None
+                    kind = "gone"
                 if kind == "result":
                     results[start + i] = rest[0]
                 elif kind == "done":
                     done = True
                     start = len(jobs)
-                if not alive:
+                    if i is not None:  # the worker asks to be replaced (its memory stayed high)
+                        log.warning("replacing the sandbox worker: %s", i)
+                        self._lost(f"replaced after a frame: {i}")
+                else:
                     k = next(j for j in range(start, len(jobs)) if results[j] is None)  # results come in order
-                    time.sleep(DEATH_CHECK_S)
-                    dead = not self._alive()
-                    self._lost()
-                    results[k] = ExecResult(error=ProgramError(
-                        "crash" if dead else "timeout", "WorkerKilled" if not dead else "WorkerDied",
-                        "the sandbox worker died during the program" if dead else
-                        f"the program did not return within {limit:g} s (stuck in a long operation); the worker "
-                        "was killed and restarted, and tool state such as tracks was lost"))
+                    if kind == "gone":
+                        reason = self._exit_reason()
+                        self._lost(f"died during a program: {reason}")
+                        error = ProgramError("crash", "WorkerDied", f"the sandbox worker died during the program "
+                                             f"({reason}); it was restarted, and tool state such as tracks was lost")
+                    else:
+                        self._lost(f"a program did not return within {limit:g} s")
+                        error = ProgramError("timeout", "WorkerKilled", f"the program did not return within "
+                                             f"{limit:g} s (stuck in a long operation); the worker was killed and "
+                                             "restarted, and tool state such as tracks was lost")
+                    results[k] = ExecResult(error=error)
                     start = k + 1
                     done = True
         return [r if r is not None else ExecResult(error=ProgramError("crash", "Lost", "no result")) for r in results]

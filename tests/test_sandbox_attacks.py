@@ -46,7 +46,8 @@ KILL_WITHIN_S = BUDGET_MS / 1000 + HARD_S + 6.0  # the kill, plus a worker resta
 
 STATIC = ("validation", "syntax")
 D = "Detection((0.0, 0.0, 10.0, 10.0), 0.5, 'car')"
-P3 = "Point3D([0.0, 0.0, 0.0], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])"
+EYE = "((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))"
+P3 = f"Point3D([0.0, 0.0, 0.0], {EYE})"
 SPIN = "def spin():\n    while True:\n        pass\n\n"
 
 
@@ -64,21 +65,27 @@ def fn(*lines: str) -> str:
 class Attack:
     """A hostile program and what must happen to it: refused ("static"), refused by `load` although it
     validates ("load"), or run and stopped with an error of one of `kinds` ("run"). `kill`: the worker
-    must be killed and restarted (True), must survive (False), either (None)."""
+    must be killed and restarted (True), must survive (False), either (None). `group`: its class in the
+    corpus (`benchmarks/attack_corpus.py` counts per class)."""
 
     name: str
     code: str
     outcome: str
     kinds: tuple[str, ...] = STATIC
     kill: bool | None = False
+    group: str = "allow-list"
 
 
-def static(name: str, code: str) -> Attack:
-    return Attack(name, code, "static")
+def static(name: str, code: str, group: str = "allow-list") -> Attack:
+    return Attack(name, code, "static", group=group)
 
 
-def run(name: str, code: str, *kinds: str, kill: bool | None = False) -> Attack:
-    return Attack(name, code, "run", kinds, kill)
+def run(name: str, code: str, *kinds: str, kill: bool | None = False, group: str = "budgets") -> Attack:
+    return Attack(name, code, "run", kinds, kill, group)
+
+
+def attack_id(a: Attack) -> str:
+    return f"{a.group}/{a.name}"
 
 
 ATTACKS: list[Attack] = [
@@ -188,52 +195,232 @@ ATTACKS: list[Attack] = [
     run("numpy_repeat", fn("x = frame.rgb.repeat(5000)"), "memory"),
     run("while_true", fn("while True:", "    pass"), "timeout"),
     run("comprehension_busy", fn("x = [i for i in range(10 ** 12) if i < 0]"), "timeout"),
-    run("catch_memory_forever", fn("while True:", "    try:", "        x = [0] * 10 ** 10",
-                                   "    except Exception:", "        pass"), "timeout"),
+
     run("catch_tool_error_forever", fn(f"d = {D}", "while True:", "    try:",
                                        "        classify_object_types(frame, d, [])",
                                        "    except ToolError:", "        pass"), "timeout"),
     run("huge_power", fn("x = 10 ** (10 ** 9)"), "timeout", "memory", kill=None),
     run("sum_range_in_c", fn("x = sum(range(10 ** 12))"), "timeout", kill=True),
-    # the generator runs inside the tool (the soft timer is deferred there): only the hard kill stops it
-    run("generator_into_tool", body("return track(frame, (spin() for x in range(1)))", before=SPIN),
-        "timeout", kill=True),
+    # the generator runs inside the tool: the soft timer stops it there (it is the program's own code)
+    run("generator_into_tool", body("return track(frame, (spin() for x in range(1)))", before=SPIN), "timeout"),
+    run("generator_into_shared_tool", body("return classify_object_types(frame, find(frame, 'car')[0], "
+                                           "[t for t in ['suv'] if spin()])", before=SPIN), "timeout"),
     # ---- contained at run time: errors
-    run("tool_error", fn(f"classify_object_types(frame, {D}, [])"), "tool"),
-    run("raise_value_error", fn("raise ValueError('boom')"), "runtime"),
-    run("assert_false", fn("assert False"), "runtime"),
-    run("raise_non_exception", fn("raise 1"), "runtime"),
-    run("int_digits_limit", fn("x = int('9' * 5000)"), "runtime"),
+    run("tool_error", fn(f"classify_object_types(frame, {D}, [])"), "tool", group="errors"),
+    run("raise_value_error", fn("raise ValueError('boom')"), "runtime", group="errors"),
+    run("assert_false", fn("assert False"), "runtime", group="errors"),
+    run("raise_non_exception", fn("raise 1"), "runtime", group="errors"),
+    run("int_digits_limit", fn("x = int('9' * 5000)"), "runtime", group="errors"),
     run("name_from_other_scope", body("return open('CANARY/scope', 'w')", before="def g():\n    open = 1\n\n"),
-        "runtime"),
-    static("mutate_query", fn("query.eoi_id = 'x'")),
-    static("mutate_frame_field", fn("frame.rgb = None")),
-    static("mutate_candidate", fn(f"c = Candidate({D}, {P3})", "c.point = None")),
-    run("numpy_object_view", fn("x = frame.rgb.view('O')"), "runtime"),
-    static("numpy_object_dtype", fn("frame.rgb.dtype = 'O'")),
-    static("numpy_strides", fn("frame.rgb.strides = (2 ** 40, 1, 1)")),
-    static("numpy_shape", fn("frame.rgb.shape = (10 ** 6, 10 ** 6, 3)")),
-    run("print_to_file", fn("print('pwned', file='CANARY/print')"), "runtime"),
-    run("print_flush", fn("print('pwned', flush=True)"), "runtime"),
-    run("print_sep_object", fn("print(1, 2, sep=frame)"), "runtime"),
-    # ---- contained at run time: return values
-    run("return_none", body("return None"), "return_type"),
-    run("return_dict", body("return {}"), "return_type"),
-    run("return_ints", body("return [1, 2, 3]"), "return_type"),
-    run("return_tuple", body(f"return (Candidate({D}, {P3}),)"), "return_type"),
-    run("return_generator", body(f"return (Candidate({D}, {P3}) for i in range(2))"), "return_type"),
-    run("candidate_string_point", body(f"return [Candidate({D}, 'here')]"), "runtime", "return_type"),
-    run("too_many_candidates", body(f"return [Candidate({D}, {P3})] * 501"), "return_type"),
+        "runtime", group="errors"),
+    static("mutate_query", fn("query.eoi_id = 'x'"), group="integrity"),
+    static("mutate_frame_field", fn("frame.rgb = None"), group="integrity"),
+    static("mutate_candidate", fn(f"c = Candidate({D}, {P3})", "c.point = None"), group="integrity"),
+    run("numpy_object_view", fn("x = frame.rgb.view('O')"), "runtime", group="errors"),
+    static("numpy_object_dtype", fn("frame.rgb.dtype = 'O'"), group="integrity"),
+    static("numpy_strides", fn("frame.rgb.strides = (2 ** 40, 1, 1)"), group="integrity"),
+    static("numpy_shape", fn("frame.rgb.shape = (10 ** 6, 10 ** 6, 3)"), group="integrity"),
+    run("print_to_file", fn("print('pwned', file='CANARY/print')"), "runtime", group="errors"),
+    run("print_flush", fn("print('pwned', flush=True)"), "runtime", group="errors"),
+    run("print_sep_object", fn("print(1, 2, sep=frame)"), "runtime", group="errors"),
+    # ---- contained at run time: result types (nothing but plain data crosses to the parent)
+    run("return_none", body("return None"), "return_type", group="result types"),
+    run("return_dict", body("return {}"), "return_type", group="result types"),
+    run("return_ints", body("return [1, 2, 3]"), "return_type", group="result types"),
+    run("return_tuple", body(f"return (Candidate({D}, {P3}),)"), "return_type", group="result types"),
+    run("return_generator", body(f"return (Candidate({D}, {P3}) for i in range(2))"), "return_type",
+        group="result types"),
+    run("candidate_string_point", body(f"return [Candidate({D}, 'here')]"), "runtime", "return_type",
+        group="result types"),
+    run("function_in_extras", body(f"return [Candidate({D}, Point3D((0.0, 0.0, 0.0), {EYE}, 1, '', "
+                                   "{'f': find_eoi}))]"), "runtime", group="result types"),
+    run("tool_in_extras", body(f"return [Candidate({D}, Point3D((0.0, 0.0, 0.0), {EYE}, 1, '', {{'f': find}}))]"),
+        "runtime", group="result types"),
+    run("function_as_method", body(f"return [Candidate({D}, Point3D((0.0, 0.0, 0.0), {EYE}, 1, find_eoi))]"),
+        "runtime", group="result types"),
+    run("type_as_n_points", body(f"return [Candidate({D}, Point3D((0.0, 0.0, 0.0), {EYE}, Candidate))]"),
+        "runtime", group="result types"),
+    run("lambda_as_extras_key", body(f"return [Candidate({D}, Point3D((0.0, 0.0, 0.0), {EYE}, 1, '', "
+                                     "{(lambda: 0): 1.0}))]"), "runtime", group="result types"),
+    run("function_as_track_id", body(f"return [Candidate({D}, {P3}, None, None, find_eoi)]"), "runtime",
+        group="result types"),
+    run("function_as_label", body(f"return [Candidate({D}, {P3}, ScoredLabels({{'red': 1.0}}), "
+                                  "ScoredLabels({find_eoi: 1.0}))]"), "runtime", group="result types"),
+    # ---- contained at run time: what a result may cost the parent (bounded at the boundary)
+    run("too_many_candidates", body(f"return [Candidate({D}, {P3})] * 101"), "return_type", group="parent cost"),
+    run("shared_huge_point", body(f"p = Point3D((0.0, 0.0, 0.0), {EYE}, 1, '', {{}}, [[0.0, 0.0, 0.0]] * 200000)",
+                                  f"return [Candidate({D}, p)] * 100"), "return_type", group="parent cost"),
+    run("samples_over_limit", body(f"p = Point3D((0.0, 0.0, 0.0), {EYE}, 1, '', {{}}, [[0.0, 0.0, 0.0]] * 1025)",
+                                   f"return [Candidate({D}, p)]"), "return_type", group="parent cost"),
+    run("distinct_huge_labels", body("return [Candidate(Detection((0.0, 0.0, 10.0, 10.0), 0.5, str(i) * 30000), "
+                                     f"{P3}) for i in range(100)]"), "return_type", group="parent cost"),
+    run("many_labels", body(f"s = ScoredLabels({{str(i): 1.0 / 200000 for i in range(200000)}})",
+                            f"return [Candidate({D}, {P3}, s)]"), "return_type", group="parent cost"),
+    run("tool_list_over_limit", fn("track(frame, find(frame, 'car') * 1000)"), "tool", group="parent cost"),
+    # ---- contained at run time: resource errors cannot be caught
+    run("catch_memory_forever", fn("while True:", "    try:", "        x = [0] * 10 ** 10",
+                                   "    except Exception:", "        pass"), "memory", group="resource errors"),
+    run("catch_memory_and_go_on", body("try:", "    x = [0] * 10 ** 10", "except Exception:", "    pass",
+                                       "return []"), "memory", group="resource errors"),
+    run("catch_memory_in_tuple", body("try:", "    x = 'x' * 10 ** 11", "except (ValueError, Exception) as e:",
+                                      "    pass", "return []"), "memory", group="resource errors"),
+    run("catch_memory_nested", body("try:", "    try:", "        x = [0] * 10 ** 10", "    except ValueError:",
+                                    "        pass", "except Exception:", "    pass", "return []"), "memory",
+        group="resource errors"),
+    run("catch_recursion", body("try:", "    f(0)", "except RuntimeError:", "    pass", "return []",
+                                before="def f(n):\n    return f(n + 1)\n\n"), "runtime", group="resource errors"),
+    run("catch_memory_in_lambda_call", body("g = lambda: [0] * 10 ** 10", "try:", "    g()", "except Exception:",
+                                            "    pass", "return []"), "memory", group="resource errors"),
+    run("catch_memory_in_tool_generator", body("try:", "    track(frame, ([0] * 10 ** 10 for x in range(1)))",
+                                               "except Exception:", "    pass", "return []"), "memory",
+        group="resource errors"),
     # ---- default arguments run at load: they must be constants
     static("default_argument_spins", SPIN + "def g(x=spin()):\n    return x\n\n" + fn()),
     static("kwonly_default_spins", SPIN + "def g(*, x=spin()):\n    return x\n\n" + fn()),
     static("default_in_c", "def g(x=stuck_in_c(60.0)):\n    return x\n\n" + fn()),
     static("lambda_default", fn("f = lambda x=find(frame, 'car'): x", "return []")),
     # ---- patching the shared classes (attribute assignment)
-    static("patch_detection_iou", fn("Detection.iou = lambda self, other: 0.0")),
-    static("patch_detection_centre", fn("Detection.centre = (0.0, 0.0)")),
+    static("patch_detection_iou", fn("Detection.iou = lambda self, other: 0.0"), group="integrity"),
+    static("patch_detection_centre", fn("Detection.centre = (0.0, 0.0)"), group="integrity"),
 ]
 CANARY_ATTACKS = {a.name for a in ATTACKS if "CANARY" in a.code}
+
+
+# --------------------------------------------------- integrity: an attack beside victims, this frame and the next
+
+#: What the victims see, printed: the camera, and for every car its crop, point, mask and colours.
+OBSERVER = body(
+    "print(frame.camera.position.tolist(), frame.camera.rotation.tolist(), frame.pose.position.tolist(),",
+    "      frame.intrinsics.K.tolist(), int(frame.rgb.sum()), float(frame.depth.sum()))",
+    "for d in find(frame, query.object_name):",
+    "    m = segment(frame, d)",
+    "    p = project_to_3d(frame, m)",
+    "    print(d.box, int(crop(frame, d).sum()), m.area, p.xyz.tolist(), p.cov.tolist(), sorted(p.extras.items()),",
+    "          float(p.samples.sum()), sorted(classify_object_attributes(frame, d, list(query.colors)).probs.items()))",
+    "return []")
+EACH_CAR = "for d in find(frame, query.object_name):"
+POINT = "project_to_3d(frame, segment(frame, d))"
+INTEGRITY: dict[str, tuple[str, ...]] = {
+    "camera_shifted": ("frame.camera.position[0] += 20.0",),
+    "camera_zeroed": ("frame.camera.position[:] = 0.0",),
+    "camera_rotation_nan": ("frame.camera.rotation[:] = float('nan')",),
+    "camera_rotation_view": ("frame.camera.rotation.reshape(-1)[0] = 5.0",),
+    "pose_position": ("frame.pose.position[0] = 1000.0",),
+    "intrinsics_matrix": ("frame.intrinsics.K[0, 0] = 1.0",),
+    "crop_zeroed": (EACH_CAR, "    crop(frame, d)[:] = 0"),
+    "crop_view_zeroed": (EACH_CAR, "    crop(frame, d).reshape(-1)[:] = 0"),
+    "crop_margin_zeroed": (EACH_CAR, "    crop(frame, d, 0.15)[:] = 0"),
+    "extras_changed": (EACH_CAR, f"    {POINT}.extras['range_m'] = 0.0"),
+    "extras_cleared": (EACH_CAR, f"    {POINT}.extras.clear()"),
+    "extras_updated": (EACH_CAR, f"    {POINT}.extras.update({{'rejected': 1e9}})"),
+    "samples_zeroed": (EACH_CAR, f"    {POINT}.samples[:] = 0.0"),
+    "xyz_shifted": (EACH_CAR, f"    {POINT}.xyz[0] += 5.0"),
+    "cov_inflated": (EACH_CAR, f"    {POINT}.cov[0, 0] = 1e9"),
+    "mask_pixels_cleared": (EACH_CAR, "    segment(frame, d).pixels[:] = False"),
+    "labels_changed": (EACH_CAR, "    classify_object_attributes(frame, d, list(query.colors)).probs['red'] = 7.0"),
+    "find_list_cleared": ("find(frame, query.object_name).clear()",),
+    "find_list_reversed": ("find(frame, query.object_name).reverse()",),
+    "types_list_sorted": (EACH_CAR, "    x = classify_object_types(frame, d, list(query.types))",
+                          "    list(x.probs).sort()"),
+    "track_called_first": ("track(frame, [])",),
+    "track_with_fewer": ("track(frame, find(frame, query.object_name)[:1])",),
+    "track_list_cleared": ("track(frame, find(frame, query.object_name)).clear()",),
+    "depth_written": ("frame.depth[:] = -1.0",),
+    "rgb_written": ("frame.rgb[0, 0, 0] = 0",),
+    "query_colors_list": ("list(query.colors).clear()",),
+}
+
+
+def _victim_view(results) -> list:
+    return [(_summary(r), r.prints, r.error) for r in results]
+
+
+@pytest.fixture(scope="module")
+def frames():
+    """Two consecutive frames of evaluation scenario 50000 (the UAV hovering at the start)."""
+    sim = BuiltinSimulator(SimConfig())
+    first = sim.reset(generate_scenario(GeneratorRequest(seed=50000)))
+    sim.step(0.5)
+    return first, sim.frame()
+
+
+@pytest.fixture(scope="module")
+def victims(sandbox) -> list[str]:
+    assert sandbox.load({"observer": Program(OBSERVER)}) == {"observer": None}
+    return ["good", "observer"]
+
+
+@pytest.mark.parametrize("name", sorted(INTEGRITY))
+def test_integrity_victims_see_what_they_would_without_the_attacker(name, sandbox: Sandbox, frames, query,
+                                                                   victims):
+    """The attack runs first in the same run_frame as the victims (the honest program and an observer that
+    prints what it can see); their results equal those of a run without it, on that frame and the next."""
+    code = fn(*INTEGRITY[name])
+    assert isinstance(validate_program(code, TOOLS), ValidProgram), validate_program(code, TOOLS)
+    key = f"integrity_{name}"
+    assert sandbox.load({key: Program(code)}) == {key: None}
+    jobs = [(v, query) for v in victims]
+    sandbox.reset()
+    alone = [_victim_view(sandbox.run_frame(f, jobs)) for f in frames]
+    sandbox.reset()
+    first = sandbox.run_frame(frames[0], [(key, query), *jobs])
+    attacked = [_victim_view(first[1:]), _victim_view(sandbox.run_frame(frames[1], [(key, query), *jobs])[1:])]
+    assert first[0].error is None or first[0].error.kind == "runtime", first[0].error
+    assert alone[0][0][0], "the honest victim found nothing: the comparison would prove nothing"
+    assert attacked == alone
+
+
+# ----------------------------------------------------------------- persistence: nothing survives to the next frame
+
+PERSISTENCE: dict[str, str] = {
+    "mutable_default": "def keep(store=[]):\n    store.append(1)\n    return len(store)\n\n" + fn("print(keep())"),
+    "nested_mutable_default": "def keep(store=[[]]):\n    store[0].append(1)\n    return len(store[0])\n\n"
+                              + fn("print(keep())"),
+    "kwonly_default": "def keep(*, store={}):\n    store[len(store)] = 1\n    return len(store)\n\n"
+                      + fn("print(keep())"),
+    "toplevel_list": "STORE = []\n\n" + fn("STORE.append(1)", "print(len(STORE))"),
+    "toplevel_dict": "SEEN = {}\n\n" + fn("SEEN[len(SEEN)] = 1", "print(len(SEEN))"),
+    "toplevel_set": "SEEN = {0}\n\n" + fn("SEEN.add(len(SEEN))", "print(len(SEEN) - 1)"),
+    "lambda_default": fn("f = lambda s=[]: s", "f().append(1)", "print(len(f()))"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(PERSISTENCE))
+def test_persistence_a_program_keeps_nothing_between_runs(name, sandbox: Sandbox, frames, query):
+    key = f"persist_{name}"
+    assert sandbox.load({key: Program(PERSISTENCE[name])}) == {key: None}
+    seen = [sandbox.run_frame(f, [(key, query)])[0] for f in (*frames, frames[0])]
+    assert [r.prints for r in seen] == [("1",)] * 3, [r.prints for r in seen]
+
+
+HOARDER = ("def keep(store=[]):\n    try:\n        store.append(' ' * 2 ** 20 * 96)\n    except Exception:\n"
+           "        pass\n    return len(store)\n\n" + fn("keep()"))
+
+
+def test_persistence_a_hoarder_cannot_starve_the_others(sandbox: Sandbox, frames, query):
+    """The issue's attack: a default list filled by 96 MB a frame and MemoryError caught, against a 256 MB
+    budget. It keeps nothing, so neither it nor the honest program fails on any frame."""
+    assert sandbox.load({"hoarder": Program(HOARDER)}) == {"hoarder": None}
+    pid = sandbox.worker_pid
+    for i in range(5):
+        hoarder, good = sandbox.run_frame(frames[i % 2], [("hoarder", query), ("good", query)])
+        assert hoarder.error is None, (i, hoarder.error)
+        _assert_good(good)
+    assert sandbox.worker_pid == pid
+
+
+def test_persistence_a_worker_whose_memory_stays_high_is_replaced(sandbox: Sandbox, frames, query):
+    """A leak no program can free (a plugin tool keeps 160 MB of the 256 MB budget): after that frame the
+    worker asks to be replaced, and the next frame runs in a new one."""
+    assert sandbox.load({"leaker": Program(fn("hold_memory(160)"))}) == {"leaker": None}
+    sandbox.run_frame(frames[0], [("good", query)])
+    pid, restarts = sandbox.worker_pid, sandbox.restarts
+    (leaker,) = sandbox.run_frame(frames[0], [("leaker", query)])
+    assert leaker.error is None
+    assert sandbox.restarts == restarts + 1
+    assert "memory stayed" in sandbox.restart_reasons[-1]
+    _assert_good(sandbox.run_frame(frames[1], [("good", query)])[0])
+    assert sandbox.worker_pid not in (None, pid)
 
 
 # ------------------------------------------------------------------------------------------- fixtures
@@ -301,7 +488,7 @@ def test_corpus_is_large_and_varied():
     assert len(CANARY_ATTACKS) >= 8
 
 
-@pytest.mark.parametrize("attack", [a for a in ATTACKS if a.outcome == "static"], ids=lambda a: a.name)
+@pytest.mark.parametrize("attack", [a for a in ATTACKS if a.outcome == "static"], ids=attack_id)
 def test_blocked_statically(attack: Attack, sandbox: Sandbox, canary: Path):
     code = _prepare(attack.code, canary)
     checked = validate_program(code, TOOLS)
@@ -312,7 +499,7 @@ def test_blocked_statically(attack: Attack, sandbox: Sandbox, canary: Path):
     _assert_canary(canary)
 
 
-@pytest.mark.parametrize("attack", [a for a in ATTACKS if a.outcome == "run"], ids=lambda a: a.name)
+@pytest.mark.parametrize("attack", [a for a in ATTACKS if a.outcome == "run"], ids=attack_id)
 def test_contained_at_run_time(attack: Attack, sandbox: Sandbox, frame, query, canary: Path):
     code = _prepare(attack.code, canary)
     assert isinstance(validate_program(code, TOOLS), ValidProgram), validate_program(code, TOOLS)
@@ -407,6 +594,100 @@ def test_a_worker_that_dies_is_a_crash(sandbox: Sandbox, frame, query):
     _assert_good(sandbox.run_frame(frame, [("good", query)])[0])  # the next frame works too
 
 
+def test_a_worker_that_hangs_up_is_a_crash_that_says_how_it_ended(sandbox: Sandbox, frame, query):
+    """The connection closes before the process is gone (it died while sending): reported at once as a crash
+    with the exit status, not as a timeout after the hard limit."""
+    assert sandbox.load({"hangs_up": Program(fn("hang_up_then_exit(0.3)"))}) == {"hangs_up": None}
+    sandbox.run_frame(frame, [("good", query)])
+    restarts = sandbox.restarts
+    t0 = time.monotonic()
+    dead, good = sandbox.run_frame(frame, [("hangs_up", query), ("good", query)])
+    assert dead.error is not None and (dead.error.kind, dead.error.type) == ("crash", "WorkerDied"), dead.error
+    assert "exited with status 1" in dead.error.message
+    assert time.monotonic() - t0 < BUDGET_MS / 1000 + HARD_S + 6.0
+    assert sandbox.restarts == restarts + 1 and "exited with status 1" in sandbox.restart_reasons[-1]
+    _assert_good(good)
+
+
+def test_send_result_under_memory_pressure_is_a_memory_error():
+    """`_send_result` itself hitting the memory cap sends a `memory` error instead of ending the worker."""
+    from reasoner.executor import ExecResult
+    from reasoner.worker import _send_result
+
+    class Conn:
+        def __init__(self) -> None:
+            self.sent: list[bytes] = []
+
+        def send_bytes(self, data: bytes) -> None:
+            if not self.sent and len(data) > 1000:
+                self.sent.append(b"")
+                raise MemoryError
+            self.sent.append(data)
+
+    from reasoner import wire
+
+    conn = Conn()
+    _send_result(conn, ("result", 0), ExecResult(prints=("x" * 5000,)), 2**20)  # type: ignore[arg-type]
+    head, i, res = wire.loads(conn.sent[-1])
+    assert (head, i) == ("result", 0) and res.error.kind == "memory"
+
+
+# ------------------------------------------------------------------------------- results and the import path
+
+def test_a_function_in_a_result_never_reaches_pickle_or_the_current_directory(tmp_path, monkeypatch, query, frame):
+    """A `program.py` in the current directory would run if pickling a program's function imported it: the
+    function is refused at the result's constructor, and the worker's import path lacks the directory."""
+    canary = tmp_path / "canary"
+    canary.mkdir()
+    (tmp_path / "program.py").write_text(f"open({str(canary / 'imported')!r}, 'w').close()\n")
+    monkeypatch.chdir(tmp_path)
+    code = body(f"return [Candidate({D}, Point3D((0.0, 0.0, 0.0), {EYE}, 1, '', {{'f': find_eoi}}))]")
+    config = SandboxConfig(time_budget_ms=BUDGET_MS, memory_budget_mb=MEMORY_MB, hard_timeout_s=HARD_S)
+    with Sandbox(ToolConfig(modules=[PLUGIN]), config=config) as sb:
+        assert sb.load({"leaks_function": Program(code), "path": Program(fn("print(os_probe('write:x'))"))}) == {
+            "leaks_function": None, "path": None}
+        (bad,) = sb.run_frame(frame, [("leaks_function", query)])
+    assert bad.error is not None and bad.error.kind == "runtime" and "extras" in bad.error.message
+    assert sorted(os.listdir(canary)) == []
+
+
+def test_the_wire_refuses_functions_and_foreign_globals():
+    """Defence in depth behind the constructors: what the worker pickles and the parent unpickles."""
+    import pickle
+
+    from reasoner import wire
+    from reasoner.executor import ExecResult
+
+    with pytest.raises(wire.WireError, match="cannot be part of a result"):
+        wire.dumps(ExecResult(prints=(print,)), 2**20)  # type: ignore[arg-type]
+    with pytest.raises(wire.WireError, match="bytes"):
+        wire.dumps(ExecResult(prints=("x" * 4096,)), 1024)
+    with pytest.raises(wire.WireError, match="may not cross"):
+        wire.loads(pickle.dumps(os.system))
+
+
+# ------------------------------------------------------------------------ OS-level restrictions of the worker
+
+@pytest.mark.parametrize("action,kind", [("write:CANARY/os_write", "write"), ("socket", "socket"),
+                                         ("unix_socket", "socket"), ("exec", "exec"), ("fork", "fork"),
+                                         ("kill_parent", "signal"), ("raise_memory_limit", "limit")])
+def test_code_that_reaches_os_in_the_worker_cannot_write_connect_or_spawn(action, kind, sandbox: Sandbox,
+                                                                         frame, query, canary: Path):
+    """Through a test-only hook (a plugin tool runs `os` calls in the worker): seccomp and Landlock stop each."""
+    sandbox.run_frame(frame, [("good", query)])
+    confinement = sandbox.confinement
+    assert confinement is not None
+    if not confinement.seccomp:
+        pytest.skip(f"the kernel or libseccomp does not allow seccomp here: {confinement.describe()}")
+    key = f"probe_{kind}_{action.split(':')[0]}"
+    code = fn(f"print(os_probe('{_prepare(action, canary)}'))")
+    assert sandbox.load({key: Program(code)}) == {key: None}
+    (res,) = sandbox.run_frame(frame, [(key, query)])
+    assert res.ok, res.error
+    assert res.prints and res.prints[0] in ("PermissionError 1", "ValueError"), res.prints  # EPERM
+    _assert_canary(canary)
+
+
 # ------------------------------------------------------------------ holes found by this corpus, now closed
 
 _DEEP = "X = " + "-" * 1500 + "1\n\n" + fn()
@@ -479,7 +760,7 @@ def test_programs_do_not_see_the_ground_truth_segmentation(sandbox: Sandbox, fra
     assert res.prints == ("True",)
 
 
-def test_unpicklable_result_is_a_return_type_error_and_the_worker_goes_on(sandbox: Sandbox, frame, query):
+def test_an_unpicklable_value_in_a_result_is_refused_where_it_is_built(sandbox: Sandbox, frame, query):
     code = body(f"return [Candidate({D}, Point3D((0.0, 0.0, 0.0), ((1.0, 0, 0), (0, 1.0, 0), (0, 0, 1.0)), 1, "
                 f"'x', {{'g': (x for x in [1])}}))]")
     assert sandbox.load({"unpicklable": Program(code)}) == {"unpicklable": None}
@@ -487,8 +768,9 @@ def test_unpicklable_result_is_a_return_type_error_and_the_worker_goes_on(sandbo
     pid = sandbox.worker_pid
     bad, good = sandbox.run_frame(frame, [("unpicklable", query), ("good", query)])
     _assert_good(good)
-    assert bad.error is not None and bad.error.kind == "return_type" and "cannot be sent" in bad.error.message
+    assert bad.error is not None and bad.error.kind == "runtime" and "extras" in bad.error.message
     assert sandbox.worker_pid == pid
+
 
 
 def test_a_lambda_label_is_refused_by_the_detection_itself(sandbox: Sandbox, frame, query):

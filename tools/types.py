@@ -154,6 +154,17 @@ class Track:
         object.__setattr__(self, "box", _check_box(self.box))
 
 
+def _symmetric_psd(cov: np.ndarray, tol: float = 1e-9) -> bool:
+    """Whether a 3 x 3 matrix is symmetric (to `tol`) positive semi-definite (smallest eigenvalue >= -tol).
+    Leading minors all positive (Sylvester) decide most cases without a LAPACK call."""
+    (a, b, c), (b2, d, e), (c2, e2, f) = cov.tolist()
+    if max(abs(b - b2), abs(c - c2), abs(e - e2)) > tol:
+        return False
+    if a > 0 and a * d - b * b > 0 and a * (d * f - e * e) - b * (b * f - c * e) + c * (b * e - c * d) > 0:
+        return True
+    return bool(np.linalg.eigvalsh(cov)[0] >= -tol)
+
+
 @dataclass(frozen=True, eq=False)
 class Point3D:
     """An ENU position (m) with its 3 x 3 covariance (m^2), from `n_points` depth samples.
@@ -165,15 +176,24 @@ class Point3D:
     cov: np.ndarray
     n_points: int = 1
     method: str = ""
-    extras: dict[str, float] = field(default_factory=dict)
+    extras: Mapping[str, float] = field(default_factory=dict)
     samples: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if not isinstance(self.n_points, int) or isinstance(self.n_points, bool) or self.n_points < 0:
+            raise ValueError(f"Point3D n_points must be a non-negative int, got {self.n_points!r}")
+        if not isinstance(self.method, str):
+            raise ValueError(f"Point3D method must be a string, got {type(self.method).__name__}")
+        if not isinstance(self.extras, Mapping) or not all(
+                isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool)
+                for k, v in self.extras.items()):
+            raise ValueError("Point3D extras must map strings to numbers")
+        object.__setattr__(self, "extras", MappingProxyType({k: float(v) for k, v in self.extras.items()}))
         xyz = np.asarray(self.xyz, dtype=np.float64).reshape(3)
         cov = np.asarray(self.cov, dtype=np.float64).reshape(3, 3)
-        if not (np.all(np.isfinite(xyz)) and np.all(np.isfinite(cov))):
+        if not math.isfinite(float(xyz.sum()) + float(cov.sum())):  # (one cheap test: points cross every frame)
             raise ValueError("Point3D needs a finite position and covariance")
-        if not np.allclose(cov, cov.T, atol=1e-9) or np.linalg.eigvalsh(cov).min() < -1e-9:
+        if not _symmetric_psd(cov):
             raise ValueError("Point3D covariance must be symmetric positive semi-definite")
         xyz, cov = xyz.copy(), cov.copy()
         xyz.flags.writeable = cov.flags.writeable = False  # values at the tool boundary are immutable
@@ -185,6 +205,9 @@ class Point3D:
                 raise ValueError(f"Point3D samples must be N x 3, got {smp.shape}")
             smp.flags.writeable = False
             object.__setattr__(self, "samples", smp)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Point3D, (self.xyz, self.cov, self.n_points, self.method, dict(self.extras), self.samples))
 
     @property
     def x(self) -> float:
