@@ -58,7 +58,8 @@ class _Tok:
 
 
 def _phrases() -> list[tuple[str, str, tuple[str, ...]]]:
-    out = [(p, "color", (v,)) for p, v in COLOR_SYNONYMS.items()] + [(p, "type", (v,)) for p, v in TYPE_SYNONYMS.items()]
+    out = [(p, "color", (v,)) for p, v in COLOR_SYNONYMS.items()]
+    out += [(p, "type", (v,)) for p, v in TYPE_SYNONYMS.items()]
     out += [(p, "shade", vs) for p, vs in COLOR_CLASSES.items()]
     out += [(p, "not", (p,)) for p in NEGATIONS] + [(p, "or", (p,)) for p in DISJUNCTIONS]
     out += [(p, "article", (p,)) for p in ARTICLES] + [(p, "and", (p,)) for p in CONJUNCTIONS]
@@ -105,7 +106,8 @@ def _tokens(text: str) -> _Words:
     out: list[_Tok] = []
     for i, t in enumerate(toks):  # "dark blue": the shade of blue, which names blue
         nxt = toks[i + 1] if i + 1 < len(toks) else None
-        if t.shade and nxt is not None and nxt.kind == "color" and not nxt.shade and not low[t.span[1]:nxt.span[0]].strip():
+        adjacent = nxt is not None and not low[t.span[1]:nxt.span[0]].strip()
+        if t.shade and adjacent and nxt is not None and nxt.kind == "color" and not nxt.shade:
             ignored.append(low[t.span[0]:t.span[1]])
             continue
         out.append(t)

@@ -180,15 +180,16 @@ class _LabelPlacer:
 
 def draw_scenario(scenario: mission.Scenario, out_path: str | Path, show_truth: bool = False,
                   dpi: int = 110, overlay: Callable[[Any, dict[str, Any]], None] | None = None,
-                  title_extra: str = "") -> Path:
+                  title_extra: str = "", world: mission.ResolvedWorld | None = None) -> Path:
     """Draw the scenario's bird's-eye view to a PNG at `out_path` (written atomically) and return the path.
 
     With `show_truth`, each EOI's true car (``scenario.truth``) is ringed and labelled with the EOI id;
     without it the image reveals nothing about the truth. `overlay(ax, eoi_colors)` draws on top
-    (a flight path, reports) before the figure is saved.
+    (a flight path, reports) before the figure is saved; `world` is the scenario's resolved world, when the
+    caller has it already.
     """
     out = Path(out_path)
-    world = mission.resolve_world(scenario)
+    world = world or mission.resolve_world(scenario)
     layout = world.layout
     half = scenario.world.size_m / 2
     eois = scenario.mission.eois

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import atexit
 import math
+import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, NoReturn, Sequence
 
 from pydantic import ValidationError
 
@@ -17,6 +21,8 @@ from mission import (GenerationError, GeneratorRequest, ScenarioError, generate_
 from .arguments import TIMES_OF_DAY, WEATHERS
 
 EXIT_BAD_INPUT = 2
+#: An exit code from here on means "ended by a signal" (128 + its number: 130 SIGINT, 143 SIGTERM).
+EXIT_SIGNALLED_FROM = 128
 
 
 class CLIError(Exception):
@@ -211,12 +217,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; bad input prints one line to stderr and returns 2."""
+    """Run the CLI; bad input prints one line to stderr and returns 2. As the program itself (`argv` None:
+    the `neusis` command, `python -m neusis`), a command that a signal ended exits at once (`_exit_now`)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func
     try:
-        return func(args)
+        code = func(args)
     except (ScenarioError, CLIError, GenerationError) as exc:
         print(f"neusis: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -226,7 +233,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("neusis: interrupted", file=sys.stderr)
-        return 130
+        code = EXIT_SIGNALLED_FROM + signal.SIGINT
+    if argv is None and code >= EXIT_SIGNALLED_FROM:
+        _exit_now(code)
+    return code
+
+
+def _exit_now(code: int) -> NoReturn:
+    """Exit after a signal without the interpreter's teardown of every module (about 1.3 s after a mission):
+    the command's files are written by now; threads still stopping a worker are waited for, the exit
+    handlers run and the output is flushed, as at a normal exit."""
+    for t in threading.enumerate():
+        if t is not threading.main_thread() and not t.daemon:
+            t.join()
+    run_exit_handlers = getattr(atexit, "_run_exitfuncs", None)  # CPython's, what a normal exit runs
+    if run_exit_handlers is not None:
+        run_exit_handlers()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ what the agent sees.
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -122,7 +123,8 @@ class LoopObserver:
         """A new plan was commanded."""
 
     def on_end(self, end: RunEnd) -> None:
-        """The mission ended (always called, also after an error or an interruption)."""
+        """The mission ended (always called, also after an error or an interruption); the agent's sandbox is
+        stopping meanwhile, so `end.agent` is for reading (no programs run any more)."""
 
 
 class MissionLoop:
@@ -252,17 +254,23 @@ class MissionLoop:
                 status = "interrupted" if reason is not None else "time_limit"
         except Exception as exc:  # noqa: BLE001 - the observers must say what happened
             status, error = "error", f"{type(exc).__name__}: {exc}"
-        except KeyboardInterrupt:  # a second Ctrl-C: stop now, in the middle of a step
+        except KeyboardInterrupt:  # a second signal, or a tick past the stop deadline: stop now, mid-step
             status = "interrupted"
             reason = reason or self._stop_reason() or "SIGINT"
         wm = agent.world_model if agent is not None else None
+        try:
+            offline = self._offline(wm)
+        except KeyboardInterrupt:  # stopped while the offline reports were made: the run's files still get written
+            status, offline = ("interrupted" if status != "error" else status), ()
+            reason = reason or self._stop_reason() or "SIGINT"
         end = RunEnd(scenario, status, reason, error, self._time(), self._frames,
-                     tuple(wm.online) if wm is not None else (), self._offline(wm), loop_s, agent)
+                     tuple(wm.online) if wm is not None else (), offline, loop_s, agent)
+        closing = _close_in_background(agent) if agent is not None else None  # stops while the files are written
         try:
             notify_end(self.observers, end)
         finally:
-            if agent is not None:
-                agent.close()
+            if closing is not None:
+                closing.join()
         return end
 
     @staticmethod
@@ -274,6 +282,19 @@ class MissionLoop:
         except Exception as exc:  # noqa: BLE001 - the online reports and the run files still count
             print(f"neusis: warning: no offline reports: {type(exc).__name__}: {exc}", file=sys.stderr)
             return ()
+
+
+def _close_in_background(agent: Agent) -> threading.Thread:
+    """Stop the agent's sandbox worker in a thread (it waits for the worker to exit); join it to be sure it did."""
+    def close() -> None:
+        try:
+            agent.close()
+        except Exception as exc:  # noqa: BLE001 - the run's files matter more than a worker that will not stop
+            print(f"neusis: warning: the sandbox did not stop cleanly: {type(exc).__name__}: {exc}", file=sys.stderr)
+
+    thread = threading.Thread(target=close, name="neusis-agent-close")
+    thread.start()
+    return thread
 
 
 def notify_end(observers: Sequence[Observer], end: RunEnd) -> None:

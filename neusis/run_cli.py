@@ -41,7 +41,10 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="fly one mission in the built-in simulator and write a run directory",
                        description="Fly a whole mission (GRiD, world model, planner) in the built-in simulator, "
                                    "offline. The run directory gets scenario.json, config.json, events.jsonl, "
-                                   "report.json, metrics.json, trajectory.png and frames.png.")
+                                   "report.json, metrics.json, trajectory.png and frames.png. Exit code: 0 when "
+                                   "the mission ended (time limit or every EOI reported), 1 on an error, 2 on bad "
+                                   "input (a non-empty --out without --force included), 130 after SIGINT and 143 "
+                                   "after SIGTERM (metrics.json status 'interrupted').")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--scenario", help="a scenario file")
     src.add_argument("--seed", type=int, help="generate the scenario of this seed")
@@ -51,7 +54,10 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:
                                                       "(default neusis)")
     add_llm_options(p, default=None)
     p.add_argument("--cache-dir", help="program cache folder (else $NEUSIS_CACHE_DIR, else cache/)")
-    p.add_argument("--out", required=True, help="run directory")
+    p.add_argument("--out", required=True, help="run directory (new or empty; see --force)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an earlier run in --out: its files are deleted first (a directory that holds no "
+                        "run is still refused)")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
     p.set_defaults(func=cmd_run)
@@ -73,15 +79,16 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .runner import MissionRunner
+    from .runner import MissionRunner, RunDirError, prepare_run_dir
 
+    out = Path(args.out)
     try:
         config = _with_llm(load_config(args.config), args)
         scenario = _scenario(args)
-    except (ConfigError, ScenarioError, ValueError, OSError) as exc:
+        prepare_run_dir(out, args.force, keep=[Path(args.cache_dir)] if args.cache_dir else [])
+    except (ConfigError, ScenarioError, RunDirError, ValueError, OSError) as exc:
         print(f"neusis: error: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out)
     runner = MissionRunner(scenario, config, out, args.cache_dir, progress=None if args.quiet or args.json else sys.stderr)
     metrics = runner.run()
     if args.json:
@@ -97,7 +104,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         else:
             print(f"{metrics['status']}: not scored (the scenario has no ground truth for every EOI); {tail}")
         print(f"picture: {out / 'trajectory.png'}  (frames: {out / 'frames.png'}; explain: neusis explain {out})")
-    return 0 if metrics["status"] != "error" else 1
+    return runner.exit_code(metrics)
 
 
 # ------------------------------------------------------------------------------------------- bench
@@ -112,20 +119,35 @@ COLUMNS = [("F1 offline", lambda m: 100 * m["offline"]["f1"]), ("F1 online", lam
 COMPLETE = ("time_limit", "all_reported")
 
 
+#: Seconds a run that overran its timeout may take to end after SIGTERM (it needs about 2) before it is killed.
+BENCH_STOP_WAIT_S = 30.0
+
+
+def bench_log(run_dir: Path) -> Path:
+    """A bench run's console log: beside its run directory, which each attempt starts empty."""
+    return run_dir.parent / f"{run_dir.name}.log"
+
+
 def _one(cmd: list[str], run_dir: Path, timeout: float) -> dict[str, Any]:
-    run_dir.mkdir(parents=True, exist_ok=True)
-    metrics_path = run_dir / "metrics.json"
-    metrics_path.unlink(missing_ok=True)  # a stale file must never stand in for this attempt
+    """Run `cmd` (a `neusis run --out run_dir`) in an emptied run directory and read the metrics it wrote."""
+    from .runner import RunDirError, prepare_run_dir
+
     t0 = time.perf_counter()
+    (run_dir / "bench.log").unlink(missing_ok=True)  # where earlier versions kept the log
+    try:
+        prepare_run_dir(run_dir, force=True)  # an unfinished attempt's files must never stand in for this one's
+    except RunDirError as exc:
+        return {"status": "crash", "returncode": None, "error": str(exc), "wall_s": time.perf_counter() - t0}
+    metrics_path = run_dir / "metrics.json"
     rc: int | str
-    with open(run_dir / "bench.log", "w") as log:
+    with open(bench_log(run_dir), "w") as log:
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
         try:
             rc = proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
-            proc.terminate()  # SIGTERM: the runner writes its final files
+            proc.terminate()  # SIGTERM: the runner writes its final files (exit 143)
             try:
-                proc.wait(30)
+                proc.wait(BENCH_STOP_WAIT_S)
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -95,6 +96,63 @@ def test_stopping_a_run_still_leaves_final_files(tmp_path: Path) -> None:
     assert json.loads(last)["event"] == "end"
 
 
+TESTS = Path(__file__).resolve().parent
+#: From the signal to the process's exit, at most (about 2.5 s measured; the rest is slack for a loaded machine).
+STOP_WITHIN_S = 3.0
+
+
+def _frame_files(pid: int) -> set[str]:
+    """The /dev/shm frame files a process holds open (its sandbox's frame buffer)."""
+    out = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = str(fd.readlink())
+        except OSError:
+            continue
+        if "neusis-frame-" in target:
+            out.add(target)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("slow, sig", [("test-slow-sleep", signal.SIGTERM), ("test-slow-spin", signal.SIGTERM),
+                                       ("test-slow-sleep", signal.SIGINT)])
+def test_a_signal_during_a_slow_tick_ends_the_run_within_the_deadline(tmp_path: Path, slow: str,
+                                                                      sig: signal.Signals) -> None:
+    """A tick that never ends (asleep in a blocking call, or spinning in Python) cannot hold a signal off: the run
+    exits 128 + the signal (143, 130) within STOP_WITHIN_S, metrics.json says interrupted, and its sandbox's
+    frame file is gone."""
+    scen, out = tmp_path / "s.json", tmp_path / "run"
+    save_scenario(short(limit_s=300), scen)
+    (tmp_path / "slow.toml").write_text(f'preset = "baseline"\nplugins = ["slow_run_plugins"]\n'
+                                        f'observers = ["{slow}"]\n')
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen([sys.executable, "-m", "neusis.cli", "run", "--scenario", str(scen), "--config",
+                             str(tmp_path / "slow.toml"), "--out", str(out), "--quiet", "--cache-dir",
+                             str(tmp_path / "c")], env=env, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not (out / "slow-tick-began").is_file() and proc.poll() is None:
+        time.sleep(0.1)
+    assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+    frames = _frame_files(proc.pid)
+    time.sleep(0.3)  # well inside the slow tick
+    t0 = time.perf_counter()
+    proc.send_signal(sig)
+    try:
+        rc = proc.wait(60)
+    finally:
+        proc.kill()
+    stopped_s = time.perf_counter() - t0
+    assert rc == 128 + sig, proc.stderr.read() if proc.stderr else ""
+    assert stopped_s < STOP_WITHIN_S, f"{sig.name} took {stopped_s:.2f} s"
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "interrupted" and metrics["frames"] == 1
+    assert json.loads((out / "events.jsonl").read_text().splitlines()[-1]) == {
+        "event": "end", "t": 0.5, "status": "interrupted", "reason": sig.name, "error": None}
+    assert (out / "report.json").is_file() and (out / "trajectory.png").is_file()
+    assert frames and not any(Path(f).exists() for f in frames), frames
+
+
 @pytest.mark.slow
 def test_sigterm_on_the_cli_leaves_valid_files(tmp_path: Path) -> None:
     scen = tmp_path / "s.json"
@@ -110,10 +168,50 @@ def test_sigterm_on_the_cli_leaves_valid_files(tmp_path: Path) -> None:
             break
         time.sleep(0.2)
     proc.send_signal(signal.SIGTERM)
-    assert proc.wait(60) == 0
+    assert proc.wait(60) == 143  # 128 + SIGTERM: an interrupted run is no success
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert metrics["status"] == "interrupted" and metrics["frames"] >= 3
     assert (tmp_path / "run" / "trajectory.png").is_file()
+
+
+def test_a_non_empty_run_directory_is_refused(tmp_path: Path, capsys) -> None:
+    """An earlier run's files would be mixed with the new run's: without --force nothing is run or changed; --force
+    replaces only a run directory, and never one holding the program cache."""
+    earlier = tmp_path / "earlier"
+    earlier.mkdir()
+    (earlier / "metrics.json").write_text('{"status": "time_limit"}\n')
+    (earlier / "frames.png").write_bytes(b"old")
+    args = ["run", "--seed", "50000", "--config", "baseline", "--quiet", "--out"]
+    assert main([*args, str(earlier)]) == 2
+    err = capsys.readouterr().err
+    assert "not empty" in err and "--force" in err and len(err.strip().splitlines()) == 1
+    assert (earlier / "frames.png").read_bytes() == b"old"
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep me")
+    assert main([*args, str(mine), "--force"]) == 2
+    assert "not a run directory" in capsys.readouterr().err and (mine / "notes.txt").read_text() == "keep me"
+    (earlier / "cache").mkdir()
+    assert main([*args, str(earlier), "--force", "--cache-dir", str(earlier / "cache")]) == 2
+    assert "would delete" in capsys.readouterr().err
+    assert (earlier / "frames.png").read_bytes() == b"old" and (earlier / "cache").is_dir()
+    (tmp_path / "file").write_text("x")
+    assert main([*args, str(tmp_path / "file")]) == 2
+    assert "not a directory" in capsys.readouterr().err
+
+
+def test_force_replaces_an_earlier_run(tmp_path: Path, capsys) -> None:
+    scen = tmp_path / "s.json"
+    save_scenario(short(limit_s=2), scen)
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "metrics.json").write_text('{"status": "time_limit"}\n')
+    (out / "stale.png").write_bytes(b"old")
+    (out / "plugin-output").mkdir()
+    assert main(["run", "--scenario", str(scen), "--config", "baseline", "--out", str(out), "--quiet", "--force",
+                 "--cache-dir", str(tmp_path / "c")]) == 0
+    assert not (out / "stale.png").exists() and not (out / "plugin-output").exists()
+    assert json.loads((out / "metrics.json").read_text())["frames"] == 4
 
 
 def test_cli_run_prints_a_summary_and_the_picture(tmp_path: Path, capsys) -> None:
@@ -154,10 +252,15 @@ def test_bench_runs_isolated_and_resumes(tmp_path: Path, capsys) -> None:
     (scen / "broken.json").write_text("{not json")
     args = ["bench", "--scenarios", str(scen), "--configs", "baseline", "--out", str(tmp_path / "b"),
             "--cache-dir", str(tmp_path / "c")]
+    unfinished = tmp_path / "b" / "runs" / "baseline" / "a"  # an attempt a bench did not finish: flown again
+    unfinished.mkdir(parents=True)
+    (unfinished / "metrics.json").write_text('{"status": "interrupted"}\n')
+    (unfinished / "stale.png").write_bytes(b"old")
     assert main(args) == 0
     first = (tmp_path / "b" / "results.csv").read_text()
     assert ",a,time_limit," in first or ",a,all_reported," in first
     assert ",broken,crash," in first
+    assert not (unfinished / "stale.png").exists() and (unfinished.parent / "a.log").is_file()
     t0 = time.perf_counter()
     assert main(args) == 0  # resumes: the finished run is not flown again
     assert time.perf_counter() - t0 < 30

@@ -32,12 +32,15 @@ class MetricsObserver(LoopObserver):
         self.koz_entries: list[dict[str, Any]] = []
         self.collisions = 0
         self.metrics: dict[str, Any] | None = None
+        self.world: ResolvedWorld | None = None
+        """The scenario's world, resolved at the start (so that the end, perhaps after a signal, is quick)."""
 
     def _add(self, seconds: dict[str, float] | Any) -> None:
         for k, v in seconds.items():
             self.seconds[k] = self.seconds.get(k, 0.0) + v
 
     def on_start(self, start: RunStart) -> None:
+        self.world = resolve_world(start.scenario)
         self._add(start.seconds)
         self.path_xy.append((start.pose.x, start.pose.y))
 
@@ -55,13 +58,15 @@ class MetricsObserver(LoopObserver):
 
     def on_end(self, end: RunEnd) -> None:
         self.metrics = mission_metrics(end.scenario, self.config_name, end, self.path_m, self.koz_entries,
-                                       self.collisions, self.seconds, time.perf_counter() - self.wall0)
+                                       self.collisions, self.seconds, time.perf_counter() - self.wall0, self.world)
         atomic_write_text(self.path, json.dumps(self.metrics, indent=2) + "\n")
 
 
 def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: float, koz: list[dict[str, Any]],
-                    collisions: int, seconds: dict[str, float], wall_s: float) -> dict[str, Any]:
-    """The metrics document of a run (scored against the scenario's truth when it has one for every EOI)."""
+                    collisions: int, seconds: dict[str, float], wall_s: float,
+                    world: ResolvedWorld | None = None) -> dict[str, Any]:
+    """The metrics document of a run (scored against the scenario's truth when it has one for every EOI);
+    `world` is the scenario's resolved world when the caller has it."""
     n = len(scenario.mission.eois)
     total = sum(seconds.values())
     base = {"format": METRICS_FORMAT, "status": end.status, "error": end.error, "config": config_name,
@@ -75,7 +80,7 @@ def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: f
     if any(e.id not in scenario.truth for e in scenario.mission.eois):
         return {**base, "scored": False, "success_rate": None, "online": None, "offline": None,
                 "search_time_s": [None] * max(4, n), "found": None}
-    world = resolve_world(scenario)  # once, for both scores and the bound
+    world = world or resolve_world(scenario)  # once, for both scores and the bound
     on = score_reports(scenario, [r.to_eoi_report() for r in end.online], world)
     off = score_reports(scenario, [r.to_eoi_report() for r in end.offline], world)
     times = on.search_times()

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 import sys
 from dataclasses import dataclass, field
@@ -100,6 +101,9 @@ class TrajectoryPicture(LoopObserver):
         self.config_name = config_name
         self.metrics = metrics
 
+    def on_start(self, start: RunStart) -> None:
+        importlib.import_module("neusis.bev_plot")  # matplotlib loaded now, not in the (perhaps interrupted) end
+
     def on_end(self, end: RunEnd) -> None:
         try:
             self._draw(end)
@@ -129,5 +133,6 @@ class TrajectoryPicture(LoopObserver):
                   if metrics.get("scored") else "")
         violations = metrics.get("koz_violations", len(self.metrics.koz_entries))
         draw_scenario(end.scenario, self.path, show_truth=bool(metrics.get("scored")), overlay=overlay,
+                      world=self.metrics.world,
                       title_extra=f"\nrun '{self.config_name}': {scored}{violations} KOZ violations; "
                                   f"path blue, reports \u25cf online / \u2605 offline, true cars ringed")
