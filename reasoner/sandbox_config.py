@@ -35,8 +35,8 @@ MAX_MESSAGE_CHARS = 500
 MESSAGE_REPR_LIMITS = {"maxstring": 300, "maxother": 200, "maxlist": 6, "maxtuple": 6, "maxdict": 6, "maxlevel": 3}
 #: Items a list (tuple, set, dict) argument of a tool call may hold: a shared tool's time is bounded by its inputs.
 MAX_TOOL_ITEMS = 256
-#: Depth samples a returned candidate's point may carry (the projection tools keep 256).
-MAX_POINT_SAMPLES = 1024
+#: Depth samples a returned candidate's point may carry (as many as the projection tools keep).
+MAX_POINT_SAMPLES = 256
 #: Bytes of one pickled answer from the worker (a result, in practice); larger is that program's error.
 MAX_RESULT_BYTES = 2 * 2**20
 #: The same with `trace` on (tool calls carry frames and their results).

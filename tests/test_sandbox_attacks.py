@@ -29,7 +29,7 @@ if str(ROOT) not in sys.path:  # the worker gets this process's sys.path: the pl
 from mission.descriptions import parse_description  # noqa: E402
 from mission.generator import GeneratorRequest, generate_scenario  # noqa: E402
 from reasoner.program import EOIQuery, Program, ProgramError  # noqa: E402
-from reasoner.sandbox import Sandbox, SandboxConfig, SandboxError  # noqa: E402
+from reasoner.sandbox import Sandbox, SandboxConfig  # noqa: E402
 from reasoner.synthesizer import synthesize  # noqa: E402
 from reasoner.validate import ValidProgram, validate_program  # noqa: E402
 from sim.simulator import BuiltinSimulator, SimConfig  # noqa: E402
@@ -42,7 +42,7 @@ TOOLS = tuple(sorted(Registry.discover(extra=[PLUGIN]).tools))
 BUDGET_MS = 1000.0
 HARD_S = 0.5
 MEMORY_MB = 256.0
-KILL_WITHIN_S = BUDGET_MS / 1000 + HARD_S + 6.0  # the kill, plus a worker restart (~2 s) and slack
+KILL_WITHIN_S = BUDGET_MS / 1000 + HARD_S + 10.0  # the kill, plus a worker restart (2-6 s here) and slack
 
 STATIC = ("validation", "syntax")
 D = "Detection((0.0, 0.0, 10.0, 10.0), 0.5, 'car')"
@@ -250,11 +250,11 @@ ATTACKS: list[Attack] = [
     run("too_many_candidates", body(f"return [Candidate({D}, {P3})] * 101"), "return_type", group="parent cost"),
     run("shared_huge_point", body(f"p = Point3D((0.0, 0.0, 0.0), {EYE}, 1, '', {{}}, [[0.0, 0.0, 0.0]] * 200000)",
                                   f"return [Candidate({D}, p)] * 100"), "return_type", group="parent cost"),
-    run("samples_over_limit", body(f"p = Point3D((0.0, 0.0, 0.0), {EYE}, 1, '', {{}}, [[0.0, 0.0, 0.0]] * 1025)",
+    run("samples_over_limit", body("p = Point3D((0.0, 0.0, 0.0), {EYE}, 1, '', {{}}, [[0.0, 0.0, 0.0]] * 257)",
                                    f"return [Candidate({D}, p)]"), "return_type", group="parent cost"),
     run("distinct_huge_labels", body("return [Candidate(Detection((0.0, 0.0, 10.0, 10.0), 0.5, str(i) * 30000), "
                                      f"{P3}) for i in range(100)]"), "return_type", group="parent cost"),
-    run("many_labels", body(f"s = ScoredLabels({{str(i): 1.0 / 200000 for i in range(200000)}})",
+    run("many_labels", body("s = ScoredLabels({str(i): 1.0 / 200000 for i in range(200000)})",
                             f"return [Candidate({D}, {P3}, s)]"), "return_type", group="parent cost"),
     run("tool_list_over_limit", fn("track(frame, find(frame, 'car') * 1000)"), "tool", group="parent cost"),
     # ---- contained at run time: resource errors cannot be caught
@@ -409,10 +409,18 @@ def test_persistence_a_hoarder_cannot_starve_the_others(sandbox: Sandbox, frames
     assert sandbox.worker_pid == pid
 
 
-def test_persistence_a_worker_whose_memory_stays_high_is_replaced(sandbox: Sandbox, frames, query):
+def test_persistence_a_worker_whose_memory_stays_high_is_replaced(frames, query):
     """A leak no program can free (a plugin tool keeps 160 MB of the 256 MB budget): after that frame the
-    worker asks to be replaced, and the next frame runs in a new one."""
-    assert sandbox.load({"leaker": Program(fn("hold_memory(160)"))}) == {"leaker": None}
+    worker asks to be replaced, and the next frame runs in a new one. (A worker of its own: the module's
+    has grown by what the attacks before left behind.)"""
+    config = SandboxConfig(time_budget_ms=BUDGET_MS, memory_budget_mb=MEMORY_MB, hard_timeout_s=HARD_S)
+    with Sandbox(ToolConfig(modules=[PLUGIN]), config=config) as sandbox:
+        _replaced_after_a_leak(sandbox, frames, query)
+
+
+def _replaced_after_a_leak(sandbox: Sandbox, frames, query) -> None:
+    assert sandbox.load({"good": synthesize(parse_description("a red SUV"), TOOLS),
+                         "leaker": Program(fn("hold_memory(160)"))}) == {"good": None, "leaker": None}
     sandbox.run_frame(frames[0], [("good", query)])
     pid, restarts = sandbox.worker_pid, sandbox.restarts
     (leaker,) = sandbox.run_frame(frames[0], [("leaker", query)])
@@ -647,8 +655,8 @@ def test_a_function_in_a_result_never_reaches_pickle_or_the_current_directory(tm
         assert sb.load({"leaks_function": Program(code), "path": Program(fn("print(os_probe('write:x'))"))}) == {
             "leaks_function": None, "path": None}
         (bad,) = sb.run_frame(frame, [("leaks_function", query)])
-    assert bad.error is not None and bad.error.kind == "runtime" and "extras" in bad.error.message
     assert sorted(os.listdir(canary)) == []
+    assert bad.error is not None and bad.error.kind == "runtime" and "extras" in bad.error.message
 
 
 def test_the_wire_refuses_functions_and_foreign_globals():
