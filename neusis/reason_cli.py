@@ -90,10 +90,6 @@ def add_reason_parsers(sub: argparse._SubParsersAction) -> None:
     im.set_defaults(func=cmd_cache_import)
 
 
-#: The exit code after an interrupt (128 + SIGINT), as a shell reports it.
-EXIT_INTERRUPTED = 130
-
-
 def _error(msg: str) -> int:
     print(f"neusis: error: {msg}", file=sys.stderr)
     return 2
@@ -111,9 +107,6 @@ def cmd_reason(args: argparse.Namespace) -> int:
             record = reasoner.program_for(description)
     except (DescriptionError, LLMError, PromptError, ValueError, OSError) as exc:
         return _error(str(exc))
-    except KeyboardInterrupt:  # Ctrl-C or a stop while waiting for the LLM: said, and the usual exit code
-        print("neusis: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
     d = record.description
     info: dict[str, Any] = {"description": d.text, "formula": d.formula_text, "template": d.template,
                             "params": d.params, "words_not_used": list(d.ignored), "key": record.key,

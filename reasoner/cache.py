@@ -184,6 +184,11 @@ def _unusable(exc: sqlite3.OperationalError) -> str:
     return f"cannot be used ({text})"
 
 
+def _writable(folder: Path) -> bool:
+    """Whether this process may create and rename entries in `folder` (by its effective ids, where they count)."""
+    return os.access(folder, os.W_OK | os.X_OK, effective_ids=os.access in os.supports_effective_ids)
+
+
 def now_iso() -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
 
@@ -232,7 +237,7 @@ class ProgramCache:
     def _move_aside_and_reopen(self, why: str) -> None:
         """Move a corrupt cache aside and start a new one; without a cache when that is not possible."""
         aside = self.path.with_name(f"programs.corrupt-{time.strftime('%Y%m%d-%H%M%S')}")
-        if not os.access(self.directory, os.W_OK | os.X_OK):
+        if not _writable(self.directory):
             self._without(f"{why} and {self.directory} is not writable, so it cannot be moved aside")
             return
         try:
