@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from mission.descriptions import Description
 from mission.frame import Frame
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
-from reasoner.cache import ProgramRun
+from reasoner.cache import HEALTH_ERROR_CHARS, ProgramRun
 from reasoner.program import Candidate, EOIQuery, Program, ProgramError
 from reasoner.reasoner import ProgramRecord, Reasoner
 from reasoner.sandbox import ExecResult, Sandbox
@@ -58,7 +58,7 @@ class ProgramCounts:
 
     def failure(self, error: ProgramError) -> None:
         self.failures[error.kind] = self.failures.get(error.kind, 0) + 1
-        self.last_error = str(error)[:500]
+        self.last_error = str(error)[:HEALTH_ERROR_CHARS]
 
 
 def known_distribution(labels: ScoredLabels | None, vocab: tuple[str, ...]) -> dict[str, float] | None:

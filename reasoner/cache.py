@@ -19,8 +19,7 @@ import os
 import sqlite3
 import time
 import warnings
-from collections.abc import Iterator
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -40,6 +39,8 @@ ENTRY_FORMAT = "neusis-program/1"
 QUARANTINE_LOST_FRACTION = 0.5
 #: ... counted over at least this many frames (fewer are not evidence).
 QUARANTINE_MIN_FRAMES = 3
+#: A program's last run-time error is kept up to this many characters.
+HEALTH_ERROR_CHARS = 500
 
 
 class CacheWarning(UserWarning):

@@ -223,7 +223,7 @@ class Reasoner:
                 self._store(key, d, program, self.model_id, "llm", n)
                 return ProgramRecord(d, replace(program, provenance={"model": reply.model, "attempts": n}), key,
                                      "llm", self.model_id, tuple(attempts))
-            log.info("attempt %d for %r rejected: %s", n, d.text, clip(str(error), 500))
+            log.info("attempt %d for %r rejected: %s", n, d.text, clip(str(error), FEEDBACK_ERROR_CHARS))
             rounds.append(feedback_round(reply.text, error.feedback()))
         log.warning("LLM %s gave no valid program for %r in %d attempts; falling back to the synthesizer",
                     self.model_id, d.text, self.max_attempts)
