@@ -118,3 +118,22 @@ def test_the_worker_module_starts_cleanly_as_its_own_entry_point(capfd) -> None:
     with Sandbox(config=SandboxConfig()) as sb:
         assert sb.load({"p": program()}) == {"p": None} and sb.worker_pid is not None
     assert "Warning" not in capfd.readouterr().err  # e.g. runpy's "found in sys.modules ... prior to execution"
+
+
+def test_traced_runs_cross_the_wire_from_a_worker(real_frame):
+    """With `trace` on, tool calls (frames, masks, points, crops) come back through the worker's allow-listed
+    pickles, the same as in process; results at the limits stay an error in both isolations."""
+    from reasoner.synthesizer import synthesize
+
+    good = synthesize(parse_description("a red SUV"), tuple(TOOLS))
+    over = Program("def find_eoi(frame, query):\n    return [Candidate(" + D + ", Point3D((0.0, 0.0, 0.0), "
+                   "((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)))) for i in range(101)]\n")
+    seen = {}
+    for isolation in ("process", "none"):
+        with Sandbox(config=SandboxConfig(trace=True, isolation=isolation, time_budget_ms=10000)) as sb:
+            assert sb.load({"good": good, "over": over}) == {"good": None, "over": None}
+            res, bad = sb.run_frame(real_frame, [("good", QUERY), ("over", QUERY)])
+        assert res.ok and res.candidates and {c.tool for c in res.calls} >= {"find", "segment", "project_to_3d"}
+        assert bad.error is not None and bad.error.kind == "return_type" and "101 candidates" in bad.error.message
+        seen[isolation] = [(c.detection, c.point.xyz.tolist(), dict(c.point.extras)) for c in res.candidates]
+    assert seen["process"] == seen["none"]
