@@ -10,8 +10,10 @@ the other EOIs keep the synthesizer's programs. Variants:
   MemoryError; then returns what the honest program would.
 - `spinner` loops forever on the first real frame (soft timeout; GRiD then runs the fallback).
 - `stuck` spends the first real frame in one C call (hard kill and a worker restart; then the fallback).
-Prints, per variant: the honest EOIs' online and offline reports equal to the honest run's or not,
-the wall times side by side, the sandbox's restarts and the hostile program's errors.
+The scenario is the first from `--seed` on with an EOI whose description has a shape of its own (programs
+are chosen per shape). Prints, per variant: the honest EOIs' online and offline reports equal to the
+honest run's or not, the wall times side by side, and the program errors; the honest run is repeated at
+the end, its wall time against the first one's shows the machine's noise.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path
 
 from mission.descriptions import parse_description
 from mission.generator import GeneratorRequest, generate_scenario
+from mission.schema import EOI, Scenario
 from neusis.run_config import PRESETS
 from neusis.runner import MissionRunner
 from reasoner.cache import CacheEntry, ProgramCache, now_iso
@@ -79,6 +82,18 @@ def honest_reports(report: dict, hostile: str) -> dict:
     return {k: [r for r in v if r.get("eoi_id") != hostile] for k, v in report.items() if isinstance(v, list)}
 
 
+def scenario_with_a_shape_of_its_own(seed: int) -> tuple[Scenario, EOI]:
+    """The first scenario from `seed` on with 3 EOIs, one of whose descriptions has a shape no other has
+    (programs are chosen per shape: the hostile one must not serve the honest EOIs too)."""
+    for s in range(seed, seed + 500):
+        scenario = generate_scenario(GeneratorRequest(seed=s, n_eois=3))
+        shapes = [parse_description(e.description).template for e in scenario.mission.eois]
+        for e, shape in zip(scenario.mission.eois, shapes):
+            if shapes.count(shape) == 1:
+                return scenario, e
+    raise SystemExit(f"no scenario from seed {seed} on has an EOI of a shape of its own")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seed", type=int, default=50001)
@@ -86,8 +101,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     out = args.out or Path(tempfile.mkdtemp(prefix="neusis-hostile-"))
-    scenario = generate_scenario(GeneratorRequest(seed=args.seed, n_eois=3))
-    eoi = scenario.mission.eois[0]
+    scenario, eoi = scenario_with_a_shape_of_its_own(args.seed)
     registry = Registry.discover()
     d = parse_description(eoi.description)
     reasoner = Reasoner(registry)
@@ -95,8 +109,8 @@ def main() -> None:
     honest_code = synthesize(d, tuple(sorted(registry.tools))).code
 
     base_metrics, base_report, base_wall = run(scenario, out / "honest", out / "cache-honest")
-    print(f"scenario {args.seed}: {len(scenario.mission.eois)} EOIs; hostile program for {eoi.id} "
-          f"({eoi.description!r}); runs under {out}")
+    print(f"scenario {scenario.world.seed}: EOIs {', '.join(repr(e.description) for e in scenario.mission.eois)}; "
+          f"hostile program for {eoi.id} ({eoi.description!r}); runs under {out}")
     print("| run | honest EOIs' reports equal | wall s | success | offline F1 | program errors (all EOIs) |")
     print("|---|---|---|---|---|---|")
     print(f"| honest | - | {base_wall:.1f} | {base_metrics['success_rate']} | {base_metrics['offline']['f1']:.3f} "
@@ -116,6 +130,10 @@ def main() -> None:
         errors = [f"t={e['t']:g} {e['error'][:60]}" for e in events if e["event"] == "program_error"]
         print(f"| {name} | {'yes' if equal else 'NO'} | {wall:.1f} | {metrics['success_rate']} | "
               f"{metrics['offline']['f1']:.3f} | {'; '.join(errors) or 'none'} |")
+    again_metrics, again_report, again_wall = run(scenario, out / "honest-again", out / "cache-honest-again")
+    same = again_report == base_report
+    print(f"| honest, again (noise) | {'yes' if same else 'NO'} | {again_wall:.1f} | {again_metrics['success_rate']} | "
+          f"{again_metrics['offline']['f1']:.3f} | - |")
 
 
 if __name__ == "__main__":
