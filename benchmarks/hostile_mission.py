@@ -10,8 +10,8 @@ the other EOIs keep the synthesizer's programs. Variants:
   MemoryError; then returns what the honest program would.
 - `spinner` loops forever on the first real frame (soft timeout; GRiD then runs the fallback).
 - `stuck` spends the first real frame in one C call (hard kill and a worker restart; then the fallback).
-The scenario is the first from `--seed` on with an EOI whose description has a shape of its own (programs
-are chosen per shape). Prints, per variant: the honest EOIs' online and offline reports equal to the
+The first EOI's description is reworded to a shape of its own with the same meaning (programs are
+chosen per shape, and the generator's descriptions share one). Prints, per variant: the honest EOIs' online and offline reports equal to the
 honest run's or not, the wall times side by side, and the program errors; the honest run is repeated at
 the end, its wall time against the first one's shows the machine's noise.
 """
@@ -27,6 +27,7 @@ from pathlib import Path
 from mission.descriptions import parse_description
 from mission.generator import GeneratorRequest, generate_scenario
 from mission.schema import EOI, Scenario
+from mission.vocabulary import CAR_TYPES
 from neusis.run_config import PRESETS
 from neusis.runner import MissionRunner
 from reasoner.cache import CacheEntry, ProgramCache, now_iso
@@ -83,15 +84,20 @@ def honest_reports(report: dict, hostile: str) -> dict:
 
 
 def scenario_with_a_shape_of_its_own(seed: int) -> tuple[Scenario, EOI]:
-    """The first scenario from `seed` on with 3 EOIs, one of whose descriptions has a shape no other has
-    (programs are chosen per shape: the hostile one must not serve the honest EOIs too)."""
-    for s in range(seed, seed + 500):
-        scenario = generate_scenario(GeneratorRequest(seed=s, n_eois=3))
-        shapes = [parse_description(e.description).template for e in scenario.mission.eois]
-        for e, shape in zip(scenario.mission.eois, shapes):
-            if shapes.count(shape) == 1:
-                return scenario, e
-    raise SystemExit(f"no scenario from seed {seed} on has an EOI of a shape of its own")
+    """The scenario of `seed` (3 EOIs), its first EOI's "a red sedan" reworded as "a red car that is not an SUV":
+    the same car, but a description shape of its own (programs are chosen per shape, and the generator's
+    descriptions all share one shape: the hostile program must not serve the honest EOIs too)."""
+    scenario = generate_scenario(GeneratorRequest(seed=seed, n_eois=3))
+    first, *rest = scenario.mission.eois
+    d = parse_description(first.description)
+    (color,), (kind,) = d.colors, d.types
+    (other,) = [t for t in CAR_TYPES if t != kind]
+    word = {"suv": "an SUV", "sedan": "a sedan"}[other]
+    reworded = first.model_copy(update={"description": f"a {color} car that is not {word}"})
+    mission = scenario.mission.model_copy(update={"eois": [reworded, *rest]})
+    shapes = [parse_description(e.description).template for e in mission.eois]
+    assert shapes.count(shapes[0]) == 1, shapes
+    return scenario.model_copy(update={"mission": mission}), reworded
 
 
 def main() -> None:
