@@ -1,4 +1,4 @@
-"""Argument parsers shared by the commands: seed lists, WEATHER/TIME conditions, sizes, positive counts."""
+"""Shared by the commands: argument parsers (seed lists, WEATHER/TIME conditions, sizes, counts) and exit codes."""
 
 from __future__ import annotations
 
@@ -7,6 +7,9 @@ from collections.abc import Callable, Sequence
 from typing import get_args
 
 from mission.schema import TimeOfDay, Weather
+
+#: A command that a signal ended exits with 128 + the signal's number, as a shell says (130 SIGINT, 143 SIGTERM).
+SIGNAL_EXIT_BASE = 128
 
 WEATHERS: tuple[str, ...] = get_args(Weather)
 TIMES_OF_DAY: tuple[str, ...] = get_args(TimeOfDay)

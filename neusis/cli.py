@@ -18,11 +18,9 @@ from pydantic import ValidationError
 from mission import (GenerationError, GeneratorRequest, ScenarioError, generate_scenario, load_scenario,
                      resolve_world, save_scenario)
 
-from .arguments import TIMES_OF_DAY, WEATHERS
+from .arguments import SIGNAL_EXIT_BASE, TIMES_OF_DAY, WEATHERS
 
 EXIT_BAD_INPUT = 2
-#: An exit code from here on means "ended by a signal" (128 + its number: 130 SIGINT, 143 SIGTERM).
-EXIT_SIGNALLED_FROM = 128
 
 
 class CLIError(Exception):
@@ -233,8 +231,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("neusis: interrupted", file=sys.stderr)
-        code = EXIT_SIGNALLED_FROM + signal.SIGINT
-    if argv is None and code >= EXIT_SIGNALLED_FROM:
+        code = SIGNAL_EXIT_BASE + signal.SIGINT
+    if argv is None and code >= SIGNAL_EXIT_BASE:
         _exit_now(code)
     return code
 

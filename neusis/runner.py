@@ -11,6 +11,7 @@ unless asked to replace it.
 
 from __future__ import annotations
 
+import _thread
 import shutil
 import signal
 import threading
@@ -23,17 +24,16 @@ from mission.schema import Scenario
 from sim import Environment
 
 from .agent import assemble_agent, make_environment
+from .arguments import SIGNAL_EXIT_BASE
 from .loop import LoopObserver, LoopSettings, MissionLoop, Observer, RunEnd, notify_end
 from .observers import ObserverContext, observers, standard_observers
 from .observers.metrics import MetricsObserver
 from .run_config import RunConfig
 
 #: Seconds after the first SIGINT/SIGTERM before a tick that has not ended is interrupted (a normal tick
-#: takes about 0.1 s); the rest of the stop budget, 2 s in all, is for the final files (the trajectory
-#: picture takes about 1.5 s) while the sandbox worker stops.
+#: takes about 0.1 s); the rest of the stop, about 2 s in all, is for the final files (the trajectory
+#: picture takes 1-2 s) while the sandbox worker stops.
 STOP_DEADLINE_S = 0.5
-#: A run ended by a signal exits with 128 + the signal's number, as a shell reports it (130 SIGINT, 143 SIGTERM).
-SIGNAL_EXIT_BASE = 128
 #: Exit codes of a run that ended (time limit or every EOI reported), failed, or was stopped without a signal.
 EXIT_OK, EXIT_ERROR, EXIT_STOPPED = 0, 1, SIGNAL_EXIT_BASE + signal.SIGINT
 #: Files a run writes first: a directory holding one of them is a run directory (that `--force` may clear).
@@ -99,8 +99,12 @@ class _StopRequest:
 
     def _interrupt(self) -> None:
         with self._lock:
-            if not self._settled and self._main is not None:
+            if self._settled or self._main is None:
+                return
+            if hasattr(signal, "pthread_kill"):  # a real signal: a blocking call in the main thread returns too
                 signal.pthread_kill(self._main, signal.SIGINT)
+            else:
+                _thread.interrupt_main()
 
     def settle(self) -> None:
         """The loop saw the stop (or the run is ending): no interruption from now on."""

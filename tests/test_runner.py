@@ -17,7 +17,7 @@ from neusis.cli import main
 from neusis.bench_stats import mean_ci
 from neusis.run_cli import write_bench
 from neusis.run_config import PRESETS, ConfigError, RunConfig, load_config
-from neusis.runner import MissionRunner
+from neusis.runner import MissionRunner, prepare_run_dir
 
 
 def short(seed: int = 50000, limit_s: float = 12.0):
@@ -198,6 +198,8 @@ def test_a_non_empty_run_directory_is_refused(tmp_path: Path, capsys) -> None:
     (tmp_path / "file").write_text("x")
     assert main([*args, str(tmp_path / "file")]) == 2
     assert "not a directory" in capsys.readouterr().err
+    prepare_run_dir(tmp_path / "new" / "run", force=True)  # a new directory needs no --force, and takes it
+    assert (tmp_path / "new" / "run").is_dir()
 
 
 def test_force_replaces_an_earlier_run(tmp_path: Path, capsys) -> None:
