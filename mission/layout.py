@@ -274,7 +274,8 @@ def _lot(b: _Builder, origin: np.ndarray, eu: np.ndarray, ev: np.ndarray, fronta
                 b.barriers.append(Barrier(f"b{len(b.barriers) + 1:03d}", kind, bb, float(height), color))
     house_poly = hb.polygon().buffer(1.2)
     drive_poly = box(du0, du0 + 3.6, 0.0, drive_len).polygon()
-    wanted = [(rng.uniform(1.5, frontage - 1.5), rng.uniform(setback + dd + 2.0, depth - 2.0))
+    back_yard = setback + dd + 2.0  # a shallow lot leaves none: the tree stands at its back line
+    wanted = [(rng.uniform(1.5, frontage - 1.5), rng.uniform(back_yard, max(back_yard, depth - 2.0)))
               for _ in range(int(rng.integers(0, 3)))]
     if rng.random() < 0.45:
         wanted.append((rng.uniform(1.5, frontage - 1.5), rng.uniform(1.5, max(1.6, setback - 1.5))))

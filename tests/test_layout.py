@@ -66,3 +66,10 @@ def test_layout_is_a_function_of_the_seed():
 def test_named_attributes(text, colors, types):
     a = named_attributes(text)
     assert (set(a.colors), set(a.types)) == (colors, types)
+
+
+def test_a_seed_with_a_shallow_lot_generates():
+    """Seed 50179 has a lot too shallow for a back-yard tree (it raised 'high - low < 0'); the tree now stands
+    at the lot's back line and every other seed's layout is as before."""
+    layout = generate_layout(50179)
+    assert layout.houses and layout.trees
