@@ -250,7 +250,7 @@ ATTACKS: list[Attack] = [
     run("too_many_candidates", body(f"return [Candidate({D}, {P3})] * 101"), "return_type", group="parent cost"),
     run("shared_huge_point", body(f"p = Point3D((0.0, 0.0, 0.0), {EYE}, 1, '', {{}}, [[0.0, 0.0, 0.0]] * 200000)",
                                   f"return [Candidate({D}, p)] * 100"), "return_type", group="parent cost"),
-    run("samples_over_limit", body("p = Point3D((0.0, 0.0, 0.0), {EYE}, 1, '', {{}}, [[0.0, 0.0, 0.0]] * 257)",
+    run("samples_over_limit", body(f"p = Point3D((0.0, 0.0, 0.0), {EYE}, 1, '', {{}}, [[0.0, 0.0, 0.0]] * 257)",
                                    f"return [Candidate({D}, p)]"), "return_type", group="parent cost"),
     run("distinct_huge_labels", body("return [Candidate(Detection((0.0, 0.0, 10.0, 10.0), 0.5, str(i) * 30000), "
                                      f"{P3}) for i in range(100)]"), "return_type", group="parent cost"),
