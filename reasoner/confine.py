@@ -23,6 +23,7 @@ from typing import Any
 DENIED_SYSCALLS = (
     "creat", "unlink", "unlinkat", "rename", "renameat", "renameat2", "mkdir", "mkdirat", "rmdir", "link", "linkat",
     "symlink", "symlinkat", "chmod", "fchmod", "fchmodat", "chown", "fchown", "lchown", "fchownat", "truncate",
+    "ftruncate", "fallocate",
     "mknod", "mknodat", "utime", "utimes", "utimensat", "futimesat", "setxattr", "lsetxattr", "fsetxattr",
     "removexattr", "lremovexattr", "fremovexattr", "socket", "socketpair", "connect", "bind", "listen", "accept",
     "accept4", "execve", "execveat", "fork", "vfork", "ptrace", "process_vm_readv", "process_vm_writev",

@@ -1,8 +1,10 @@
-"""Frames to the sandbox worker through a memory-mapped file (/dev/shm when there is one), not the pipe.
+"""Frames to the sandbox worker through a shared memory file, not the pipe.
 
 The parent writes the frame's arrays into the map and sends only their layout and the frame's
 small fields; the worker copies them out into read-only arrays. About 0.1 ms for a 320x240 frame
-instead of pickling ~0.8 MB through a socket.
+instead of pickling ~0.8 MB through a socket. The file has no name (a memfd, or a temporary file
+unlinked at once): the worker inherits its descriptor, and nothing is left behind however the
+parent ends, even when it is killed.
 """
 
 from __future__ import annotations
@@ -11,7 +13,6 @@ import mmap
 import os
 import tempfile
 from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -46,12 +47,19 @@ class FrameWriter:
     """The parent's side: one growing mapped file, rewritten for each frame."""
 
     def __init__(self) -> None:
-        base = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
-        fd, name = tempfile.mkstemp(prefix="neusis-frame-", dir=base)
-        self.path = Path(name)
-        self._fd = fd
+        if hasattr(os, "memfd_create"):
+            self._fd = os.memfd_create("neusis-frame-buffer", os.MFD_CLOEXEC)
+        else:
+            base = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
+            self._fd, name = tempfile.mkstemp(prefix="neusis-frame-", dir=base)
+            os.unlink(name)
         self._size = 0
         self._map: mmap.mmap | None = None
+
+    @property
+    def fd(self) -> int:
+        """The descriptor a worker inherits (`subprocess.Popen(pass_fds=...)`) and reads frames from."""
+        return self._fd
 
     def _grow(self, size: int) -> None:
         if size > self._size:
@@ -88,14 +96,13 @@ class FrameWriter:
             os.close(self._fd)
         except OSError:
             pass
-        self.path.unlink(missing_ok=True)
 
 
 class FrameReader:
-    """The worker's side: maps the parent's file and rebuilds frames (copies, read-only)."""
+    """The worker's side: maps the parent's file (an inherited descriptor) and rebuilds frames (copies, read-only)."""
 
-    def __init__(self, path: str) -> None:
-        self._fd = os.open(path, os.O_RDONLY)
+    def __init__(self, fd: int) -> None:
+        self._fd = fd
         self._map: mmap.mmap | None = None
         self._size = 0
 

@@ -75,7 +75,7 @@ def worker_main(conn: Connection) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's business
     reader: FrameReader | None = None
     try:
-        tools, resources, config, frames_path = conn.recv()
+        tools, resources, config, frames_fd = conn.recv()
         ex = build_executor(tools, resources, config)
         ex.warm_up()  # start the tools' threads and pools before the cap
         _without_cwd()
@@ -97,7 +97,7 @@ def worker_main(conn: Connection) -> None:
             return
         op = msg[0]
         if op == "stop":
-            return
+            os._exit(0)  # nothing to flush: skip the interpreter's (and torch's) seconds-long teardown
         if op == "load":
             loaded = {}
             for k, p in msg[1].items():
@@ -112,7 +112,7 @@ def worker_main(conn: Connection) -> None:
                 frame = last
             else:
                 if reader is None:
-                    reader = FrameReader(frames_path)
+                    reader = FrameReader(frames_fd)
                 frame = reader.read(sent)
                 ex.begin_frame(frame)
                 last = frame

@@ -60,6 +60,7 @@ class WorkerProcess:
         self._conn: Connection | None = None
         self._frames: FrameWriter | None = None
         self._holds_frame = False  # the worker holds the last frame sent (for same_frame runs)
+        self._busy = False  # a request was sent and its answer not yet read (an interrupt left it so)
 
     # ------------------------------------------------------------------------------ lifecycle
     def _start(self) -> None:
@@ -71,8 +72,10 @@ class WorkerProcess:
                 path = os.pathsep.join(p for p in sys.path if p)
                 env = {"OMP_WAIT_POLICY": "PASSIVE",  # idle OpenMP threads must not spin on cores the parent needs
                        **os.environ, KEY_ENV: key.hex(), "PYTHONPATH": path}
+                if self._frames is None:
+                    self._frames = FrameWriter()
                 self._proc = subprocess.Popen([sys.executable, "-P", "-m", WORKER_MODULE, address], env=env,
-                                              stdin=subprocess.DEVNULL)
+                                              stdin=subprocess.DEVNULL, pass_fds=(self._frames.fd,))
                 listener._listener._socket.settimeout(WORKER_START_TIMEOUT_S)  # type: ignore[attr-defined]
                 try:
                     parent = listener.accept()
@@ -80,9 +83,7 @@ class WorkerProcess:
                     self._kill()
                     raise SandboxError(f"the sandbox worker did not connect within {WORKER_START_TIMEOUT_S:g} s") from None
         self._conn = parent
-        if self._frames is None:
-            self._frames = FrameWriter()
-        parent.send((self.tools, self.resources, self.config, str(self._frames.path)))
+        parent.send((self.tools, self.resources, self.config, self._frames.fd))
         if not parent.poll(WORKER_START_TIMEOUT_S):
             self._kill()
             raise SandboxError(f"the sandbox worker did not start within {WORKER_START_TIMEOUT_S:g} s")
@@ -102,7 +103,7 @@ class WorkerProcess:
         return self._proc is not None and self._proc.poll() is None
 
     def _kill(self) -> None:
-        self._holds_frame = False
+        self._holds_frame = self._busy = False
         if self._alive():
             assert self._proc is not None
             self._proc.kill()
@@ -151,6 +152,7 @@ class WorkerProcess:
 
     def _request(self, msg: tuple[Any, ...], timeout_s: float) -> Any:
         conn = self._ensure()
+        self._busy = True
         try:
             conn.send(msg)
         except OSError:
@@ -160,15 +162,17 @@ class WorkerProcess:
             self._lost(f"no answer within {timeout_s:g} s")
             raise TimeoutError(f"the sandbox worker did not answer within {timeout_s:g} s")
         try:
-            return self._recv(conn)[1]
+            answer = self._recv(conn)[1]
+            self._busy = False
+            return answer
         except EOFError:
             reason = self._exit_reason()
             self._lost(f"died: {reason}")
             raise SandboxError(f"the sandbox worker died ({reason})") from None
 
     def close(self) -> None:
-        """Stop the worker."""
-        if self._conn is not None:
+        """Stop the worker: at once when a request was interrupted (it would finish that first), else asked."""
+        if self._conn is not None and not self._busy:
             try:
                 self._conn.send(("stop",))
             except (OSError, ValueError):
@@ -234,6 +238,7 @@ class WorkerProcess:
             todo = list(jobs[start:])
             fresh = not same_frame or not self._holds_frame or self.restarts != restarts_before
             assert self._frames is not None
+            self._busy = True
             try:
                 conn.send(("frame", self._frames.write(frame) if fresh else None, todo))
             except OSError:
@@ -253,6 +258,7 @@ class WorkerProcess:
                 elif kind == "done":
                     done = True
                     start = len(jobs)
+                    self._busy = False
                     if i is not None:  # the worker asks to be replaced (its memory stayed high)
                         log.warning("replacing the sandbox worker: %s", i)
                         self._lost(f"replaced after a frame: {i}")

@@ -137,3 +137,42 @@ def test_traced_runs_cross_the_wire_from_a_worker(real_frame):
         assert bad.error is not None and bad.error.kind == "return_type" and "101 candidates" in bad.error.message
         seen[isolation] = [(c.detection, c.point.xyz.tolist(), dict(c.point.extras)) for c in res.candidates]
     assert seen["process"] == seen["none"]
+
+
+def test_the_frame_buffer_leaves_nothing_behind_even_if_the_parent_is_killed(real_frame, tmp_path):
+    """The buffer the worker reads frames from has no name (a memfd, inherited by the worker): a parent killed
+    with SIGKILL, which runs no cleanup, leaves no /dev/shm file."""
+    import os
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    shm = Path("/dev/shm")
+    before = set(shm.glob("neusis-frame-*")) if shm.is_dir() else set()
+    ready = tmp_path / "ready"
+    script = ("import time, pathlib\n"
+              "from mission.generator import GeneratorRequest, generate_scenario\n"
+              "from sim.simulator import BuiltinSimulator, SimConfig\n"
+              "from reasoner import Sandbox, Program, EOIQuery\n"
+              "from mission.descriptions import parse_description\n"
+              "f = BuiltinSimulator(SimConfig()).reset(generate_scenario(GeneratorRequest(seed=50000)))\n"
+              "sb = Sandbox()\n"
+              "sb.load({'p': Program('def find_eoi(frame, query):\\n    return []\\n')})\n"
+              "sb.run_frame(f, [('p', EOIQuery.from_description('e', parse_description('a red SUV')))])\n"
+              f"pathlib.Path({str(ready)!r}).write_text(str(sb.worker_pid))\n"
+              "time.sleep(600)\n")
+    proc = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        deadline = time.time() + 120
+        while not ready.exists() and time.time() < deadline and proc.poll() is None:
+            time.sleep(0.1)
+        assert ready.exists(), "the sandbox did not start"
+        held = [os.readlink(f"/proc/{proc.pid}/fd/{fd}") for fd in os.listdir(f"/proc/{proc.pid}/fd")]
+        assert any("neusis-frame" in h for h in held), held
+        assert not any(Path(h).exists() for h in held if "neusis-frame" in h)  # no name on any file system
+    finally:
+        proc.kill()
+        proc.wait(10)
+    after = set(shm.glob("neusis-frame-*")) if shm.is_dir() else set()
+    assert after <= before
