@@ -22,3 +22,14 @@ def real_frame():
     frame = sim.reset(generate_scenario(GeneratorRequest(seed=50000)))
     sim.close()
     return frame
+
+
+@pytest.fixture(scope="module")
+def sandbox():
+    """An in-process sandbox for trial runs of candidate programs (the reasoner tests; the sandbox tests
+    define their own)."""
+    from reasoner import Sandbox, SandboxConfig
+
+    sb = Sandbox(config=SandboxConfig(isolation="none", time_budget_ms=2000))
+    yield sb
+    sb.close()

@@ -17,7 +17,7 @@ import pytest
 import mission.descriptions
 from mission.descriptions import parse_description
 from reasoner import (PROGRAM_CONTRACT, EOIQuery, LLMError, Program, ProgramCache, PromptSet, Reasoner, Sandbox,
-                      SandboxConfig, extract_code, synthesize, validate_program)
+                      extract_code, synthesize, validate_program)
 from reasoner.cache import CacheWarning, cache_dir
 from reasoner.clients import LLMSettings, make_client
 from reasoner.llm import LLMRequest, Message
@@ -25,23 +25,11 @@ from reasoner.scripted_client import ScriptedLLM
 from reasoner.openai_client import OpenAIClient, OpenAIConfig
 from reasoner.prompts import PROMPTS_DIR, PromptError
 from reasoner.synthesizer import MODEL_ID
+from tests.reasoner_helpers import REGISTRY, reasoner
 from tools.registry import Registry
-
-REGISTRY = Registry.discover()
 CONTRACT = PROGRAM_CONTRACT.for_registry(REGISTRY)
 TOOLS = sorted(REGISTRY.tools)
 GOOD = synthesize(parse_description("a red SUV"), TOOLS).code
-
-
-@pytest.fixture(scope="module")
-def sandbox() -> Iterator[Sandbox]:
-    sb = Sandbox(config=SandboxConfig(isolation="none", time_budget_ms=2000))
-    yield sb
-    sb.close()
-
-
-def reasoner(sandbox: Sandbox, llm=None, cache=None, **kw) -> Reasoner:
-    return Reasoner(REGISTRY, llm, cache, checker=lambda p, q: sandbox.trial(p, q).error, **kw)
 
 
 def fenced(code: str) -> str:

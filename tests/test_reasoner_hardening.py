@@ -32,9 +32,8 @@ from reasoner.llm import Completion, LLMRequest, Message
 from reasoner.openai_client import OpenAIClient, OpenAIConfig
 from reasoner.prompts import FEEDBACK_CODE_CHARS, FEEDBACK_ERROR_CHARS, FEEDBACK_ROUNDS
 from reasoner.scripted_client import ScriptedLLM
-from tools.registry import Registry
+from tests.reasoner_helpers import REGISTRY, LoopbackChatServer, reasoner
 
-REGISTRY = Registry.discover()
 TOOLS = sorted(REGISTRY.tools)
 GOOD = synthesize(parse_description("a red SUV"), TOOLS).code
 #: Passes validation and the trial run (a 64-pixel frame), fails on every real frame.
@@ -49,17 +48,6 @@ NOBODY = 65534
 
 def fenced(code: str) -> str:
     return f"```python\n{code}```"
-
-
-@pytest.fixture(scope="module")
-def sandbox() -> Iterator[Sandbox]:
-    sb = Sandbox(config=SandboxConfig(isolation="none", time_budget_ms=2000))
-    yield sb
-    sb.close()
-
-
-def reasoner(sandbox: Sandbox, llm=None, cache=None, **kw) -> Reasoner:
-    return Reasoner(REGISTRY, llm, cache, checker=lambda p, q: sandbox.trial(p, q).error, **kw)
 
 
 def mission(r: Reasoner, frames: list, descriptions=(("e", "a red SUV"),)) -> Grid:
@@ -282,37 +270,19 @@ def test_a_bad_reply_does_not_stop_the_llm_for_other_shapes(sandbox: Sandbox) ->
 
 # ------------------------------------------------------------------------------------ bounded feedback
 
-class HugeReplyServer:
+class HugeReplyServer(LoopbackChatServer):
     """Answers every chat request with the same (huge) reply; records each request body's size."""
 
     def __init__(self, content: str) -> None:
         self.sizes: list[int] = []
-        outer = self
-        body = json.dumps({"id": "x", "object": "chat.completion", "created": 0, "model": "coder",
-                           "choices": [{"index": 0, "finish_reason": "stop",
-                                        "message": {"role": "assistant", "content": content}}]}).encode()
+        self.body = json.dumps({"id": "x", "object": "chat.completion", "created": 0, "model": "coder",
+                                "choices": [{"index": 0, "finish_reason": "stop",
+                                             "message": {"role": "assistant", "content": content}}]}).encode()
+        super().__init__()
 
-        class Handler(BaseHTTPRequestHandler):
-            def log_message(self, *a) -> None:
-                pass
-
-            def do_POST(self) -> None:
-                n = int(self.headers["Content-Length"])
-                self.rfile.read(n)
-                outer.sizes.append(n)
-                self.send_response(200)
-                self.send_header("Content-Type", "application/json")
-                self.send_header("Content-Length", str(len(body)))
-                self.end_headers()
-                self.wfile.write(body)
-
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}/v1"
-        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
-
-    def close(self) -> None:
-        self.httpd.shutdown()
-        self.httpd.server_close()
+    def answer(self, request_bytes: int) -> tuple[int, dict[str, str], bytes]:
+        self.sizes.append(request_bytes)
+        return 200, {}, self.body
 
 
 def test_a_huge_reply_is_not_sent_back_whole(sandbox: Sandbox) -> None:
@@ -397,35 +367,16 @@ def test_a_stop_gets_through_while_waiting_for_a_reply(silent: SilentServer) -> 
     assert rc == 130 and seconds < 2.0, (rc, seconds, err)  # before: the HTTP read's 20 s, then the retries
 
 
-class RateLimited:
+class RateLimited(LoopbackChatServer):
     """Answers 429 with a long Retry-After: the client sleeps before trying again."""
 
     def __init__(self) -> None:
         self.requests = 0
-        outer = self
+        super().__init__()
 
-        class Handler(BaseHTTPRequestHandler):
-            def log_message(self, *a) -> None:
-                pass
-
-            def do_POST(self) -> None:
-                self.rfile.read(int(self.headers["Content-Length"]))
-                outer.requests += 1
-                data = b'{"error": {"message": "slow down"}}'
-                self.send_response(429)
-                self.send_header("Retry-After", "30")
-                self.send_header("Content-Type", "application/json")
-                self.send_header("Content-Length", str(len(data)))
-                self.end_headers()
-                self.wfile.write(data)
-
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}/v1"
-        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
-
-    def close(self) -> None:
-        self.httpd.shutdown()
-        self.httpd.server_close()
+    def answer(self, request_bytes: int) -> tuple[int, dict[str, str], bytes]:
+        self.requests += 1
+        return 429, {"Retry-After": "30"}, b'{"error": {"message": "slow down"}}'
 
 
 @pytest.mark.slow  # a Python process that imports the reasoner: seconds
