@@ -23,6 +23,13 @@ Per frame (`OCSort.update`):
    between that observation and the new one, so that the velocity learned while coasting is replaced;
 5. unmatched detections start tentative tracks; tracks unseen for more than `max_age` frames die.
 
+Camera-motion compensation (`OCSort.warp`, called before `update`): a caller that knows how the
+camera moved since the last frame passes a function mapping boxes of the last image into the new
+one, and every live track (filter state, the state saved for ORU, last observation, the observations
+OCM uses) is moved by it, so that association compares boxes in the same image coordinates. The
+tracker itself knows nothing of cameras; the `track` tool's OC-SORT backend builds the function from
+the frames' poses and depth (`tools.backends.tracking.map_boxes`) when `ego_motion` is on.
+
 Which tracks `update` returns: the *confirmed* tracks that a detection was matched to in this
 frame (`Track.detection` is that detection, `Track.box` its box, `time_since_update == 0`), sorted
 by id. With `return_coasting=True` it also returns the confirmed tracks that are alive but unmatched
@@ -48,6 +55,7 @@ Deliberate differences from the reference code (all small, all documented on the
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
@@ -158,6 +166,17 @@ def _direction(from_box: np.ndarray, to_box: np.ndarray) -> np.ndarray:
     """Unit vector (dx, dy) from one box centre to another (zero when the centres coincide)."""
     d = _centres(to_box) - _centres(from_box)
     return d / (np.linalg.norm(d, axis=-1, keepdims=True) + 1e-6)
+
+
+def _warp_state(x: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """Filter state `x` moved onto `box`: centre, area and aspect from the box; velocities scaled with it."""
+    z = _box_to_z(box)
+    k = np.sqrt(z[2] / x[2])  # x[2] > 0: the caller checked that x is a box
+    out = x.copy()
+    out[:4] = z
+    out[4:6] *= k          # the object's own image motion scales with its size (1 / depth)
+    out[6] *= k * k
+    return out
 
 
 # ----------------------------------------------------------------------------- Kalman filter
@@ -314,6 +333,10 @@ class OCSortConfig(BaseModel):
     sticky_confirmation: bool = Field(True, description="a confirmed track stays confirmed through gaps "
                                       "(False: needs min_hits new hits after each gap, as the reference)")
     match_labels: bool = Field(False, description="only match detections to tracks of the same label")
+    ego_motion: bool = Field(True, description="camera-motion compensation by the `track` backend: before each "
+                             "frame, every track is moved from the last image into the new one with the frames' "
+                             "camera poses and the last frame's depth (False: boxes stay in the image coordinates "
+                             "they were observed in, as the reference; OCSort itself ignores this field)")
 
 
 class OCSort:
@@ -328,6 +351,53 @@ class OCSort:
         self.frame_count = 0
         self._tracks: list[_Tracklet] = []
         self._next_id = 1
+
+    def warp(self, mapping: Callable[[np.ndarray], np.ndarray]) -> None:
+        """Move every live track into the next frame's image coordinates (camera-motion compensation).
+
+        Call between two `update`s. `mapping` takes an (N, 4) float array of (x0, y0, x1, y1) boxes in
+        the last frame's image and returns their (N, 4) boxes in the next frame's image, with a row of
+        NaN where a box cannot be mapped; it is called once, with every box of every track. Mapped per
+        track: the filter's box (its centre velocity scaled by the box's change of size and its area
+        velocity by the change of area; the covariance kept), the same for the state saved for ORU,
+        the last observation and the observations OCM looks back to; the observed direction of motion
+        is recomputed from the mapped observations when they hold the one it came from. A track with
+        any box that cannot be mapped is dropped (it has no place in the new image). Ids, hits, ages and
+        streaks are unchanged.
+        """
+        rows: list[np.ndarray] = []
+        spans: list[tuple[_Tracklet, int, list[int]]] = []
+        for t in self._tracks:
+            state, saved = _z_to_box(t.kf.x), _z_to_box(t.saved[0])
+            if state is None or saved is None:
+                state = saved = np.full(4, np.nan)  # not a box: dropped below, as predict() would
+            keys = sorted(t.observations)
+            spans.append((t, len(rows), keys))
+            rows += [state, saved, t.last_obs] + [t.observations[k] for k in keys]
+        if not rows:
+            return
+        before = np.array(rows, dtype=np.float64)
+        after = np.asarray(mapping(before.copy()), dtype=np.float64)
+        if after.shape != before.shape:
+            raise ValueError(f"warp mapping returned shape {after.shape} for boxes of shape {before.shape}")
+        valid = np.isfinite(after).all(1) & (after[:, 2] > after[:, 0]) & (after[:, 3] > after[:, 1])
+        kept = []
+        for t, i, keys in spans:
+            n = 3 + len(keys)
+            if not valid[i:i + n].all():
+                continue
+            t.kf.x = _warp_state(t.kf.x, after[i])
+            t.saved = (_warp_state(t.saved[0], after[i + 1]), t.saved[1])
+            t.last_obs = after[i + 2].copy()
+            t.observations = {k: after[i + 3 + j].copy() for j, k in enumerate(keys)}
+            t.observations[t.last_frame] = t.last_obs  # the same observation, one object
+            if t.velocity is not None:
+                prev = next((t.observations[t.last_frame - dt] for dt in range(t.delta_t, 0, -1)
+                             if t.last_frame - dt in t.observations), None)
+                if prev is not None:
+                    t.velocity = _direction(prev, t.last_obs)
+            kept.append(t)
+        self._tracks = kept
 
     def _gate(self, iou: np.ndarray, det_labels: list[str], trk_labels: list[str]) -> np.ndarray:
         """IoU with label-mismatched pairs zeroed when `match_labels` is set."""

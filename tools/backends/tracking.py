@@ -1,27 +1,123 @@
-"""Backends of `track`: OC-SORT (default) and none (every detection a new object, the ablation)."""
+"""Backends of `track`: OC-SORT (default) and none (every detection a new object, the ablation).
+
+The OC-SORT backend compensates the camera's motion (`OCSortConfig.ego_motion`, on by default):
+from a UAV at 2 frames a second the image moves several metres' worth between frames, so the same
+parked car's boxes in two consecutive frames barely overlap and IoU association loses it. Before
+each frame the backend moves every track from the last image into the new one (`OCSort.warp`) with
+`map_boxes`, which is exact up to the depth noise since both camera poses and the last depth image
+are known (the idea of BoT-SORT's camera-motion compensation, without estimating the motion).
+"""
 
 from __future__ import annotations
 
-from mission.frame import Frame
+from dataclasses import dataclass
+
+import numpy as np
+
+from mission.camera import backproject, project, rays
+from mission.frame import CameraIntrinsics, CameraPose, Frame
 
 from ..ocsort import NoTracker, OCSort, OCSortConfig
 from ..registry import backend
 from ..toolkit import ToolResources
 from ..types import Detection, Track
 
+#: Height of the ground (ENU z, m) assumed for a box with no depth behind it in the last image (out of
+#: view, or sky): the design guide's world has its ground at z = 0.
+GROUND_Z_M = 0.0
+#: Least planar depth (m) of a mapped point in the new camera; nearer or behind: the box cannot be mapped.
+MIN_DEPTH_M = 0.5
+
+
+def box_depths(boxes: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """Planar depth (m) behind each (x0, y0, x1, y1) box: the median finite depth over the box's
+    middle half (half its width and height, clipped to the image; at least the pixel under its centre);
+    NaN where that holds no finite depth (out of the image, or sky)."""
+    h, w = depth.shape
+    out = np.full(len(boxes), np.nan)
+    for i, (x0, y0, x1, y1) in enumerate(np.asarray(boxes, dtype=np.float64)):
+        cx, cy, qw, qh = (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0) / 4, (y1 - y0) / 4
+        c0, c1 = max(int(np.floor(cx - qw)), 0), min(max(int(np.ceil(cx + qw)), int(np.floor(cx)) + 1), w)
+        r0, r1 = max(int(np.floor(cy - qh)), 0), min(max(int(np.ceil(cy + qh)), int(np.floor(cy)) + 1), h)
+        if c0 >= c1 or r0 >= r1:
+            continue
+        patch = depth[r0:r1, c0:c1]
+        patch = patch[np.isfinite(patch) & (patch > 0)]
+        if patch.size:
+            out[i] = float(np.median(patch))
+    return out
+
+
+def map_boxes(boxes: np.ndarray, camera: CameraPose, intrinsics: CameraIntrinsics, depth: np.ndarray,
+              new_camera: CameraPose, new_intrinsics: CameraIntrinsics, ground_z: float = GROUND_Z_M) -> np.ndarray:
+    """Boxes (N x 4, x0 y0 x1 y1) of one image mapped into the image of another camera pose.
+
+    Each box's centre is back-projected (`mission.camera.backproject`) at the depth behind it in the
+    first image (`box_depths`; where there is none, where the ray through the centre meets the ground
+    plane z = `ground_z`), and that 3D point projected into the new camera (`mission.camera.project`);
+    width and height are scaled by the ratio of the point's planar depths, first over new. Exact for a
+    static object facing the camera, up to the depth noise; the viewing-angle change of the box's shape
+    is ignored. Rows are NaN where the point has no depth (a ray above the horizon) or lies less than
+    `MIN_DEPTH_M` in front of the new camera. The identity when the two views are the same.
+    """
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    if len(b) == 0:
+        return b.copy()
+    cx, cy = (b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2
+    u, v = cx - 0.5, cy - 0.5  # image point (x, y) is the centre of "pixel" (x - 0.5, y - 0.5)
+    d = box_depths(b, depth)
+    none = ~np.isfinite(d)
+    if none.any():  # along the ray (planar depth t: point = position + t * R @ ray) down to the ground
+        down = (rays(intrinsics, u[none], v[none]) @ camera.rotation.T)[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (ground_z - camera.position[2]) / down
+        d[none] = np.where(t > 0, t, np.nan)
+    points = backproject(camera, intrinsics, u, v, d)
+    uv, _ = project(new_camera, new_intrinsics, points, min_depth=MIN_DEPTH_M)
+    new_d = new_camera.world_to_camera(points)[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = d / new_d
+    hw, hh = (b[:, 2] - b[:, 0]) * scale / 2, (b[:, 3] - b[:, 1]) * scale / 2
+    out = np.stack([uv[:, 0] - hw, uv[:, 1] - hh, uv[:, 0] + hw, uv[:, 1] + hh], axis=1)
+    out[~np.isfinite(out).all(1)] = np.nan
+    return out
+
+
+@dataclass(frozen=True)
+class _View:
+    """What the next frame's compensation needs of the last one: its camera and a copy of its depth."""
+
+    camera: CameraPose
+    intrinsics: CameraIntrinsics
+    depth: np.ndarray
+
+    def same_as(self, frame: Frame) -> bool:
+        return (self.intrinsics == frame.intrinsics and np.array_equal(self.camera.position, frame.camera.position)
+                and np.array_equal(self.camera.rotation, frame.camera.rotation))
+
 
 @backend("track", "ocsort", options=OCSortConfig)
 class OCSortTrack:
-    """OC-SORT (Cao et al., CVPR 2023): Kalman boxes with observation-centric re-update, momentum, recovery."""
+    """OC-SORT (Cao et al., CVPR 2023): Kalman boxes with observation-centric re-update, momentum, recovery;
+    with `ego_motion`, tracks are moved by the camera's motion (known poses and depth) before each frame."""
 
     def __init__(self, options: OCSortConfig | None, resources: ToolResources) -> None:
         self.tracker = OCSort(options or OCSortConfig())
+        self._last: _View | None = None
 
     def __call__(self, frame: Frame, detections: list[Detection]) -> list[Track]:
-        return self.tracker.update(detections)
+        last = self._last
+        if self.tracker.config.ego_motion and last is not None and not last.same_as(frame):
+            self.tracker.warp(lambda boxes: map_boxes(boxes, last.camera, last.intrinsics, last.depth,
+                                                      frame.camera, frame.intrinsics))
+        tracks = self.tracker.update(detections)
+        if self.tracker.config.ego_motion:  # a copy: a frame's buffers may be reused for the next frame
+            self._last = _View(frame.camera, frame.intrinsics, np.array(frame.depth, dtype=np.float32, copy=True))
+        return tracks
 
     def reset(self) -> None:
         self.tracker.reset()
+        self._last = None
 
 
 @backend("track", "none")
