@@ -29,23 +29,31 @@ GROUND_Z_M = 0.0
 MIN_DEPTH_M = 0.5
 
 
+#: Depth samples per box side: a SAMPLES x SAMPLES grid over the middle half of the box.
+SAMPLES = 5
+
+
 def box_depths(boxes: np.ndarray, depth: np.ndarray) -> np.ndarray:
-    """Planar depth (m) behind each (x0, y0, x1, y1) box: the median finite depth over the box's
-    middle half (half its width and height, clipped to the image; at least the pixel under its centre);
-    NaN where that holds no finite depth (out of the image, or sky)."""
+    """Planar depth (m) behind each (x0, y0, x1, y1) box: the median of the finite depths at a
+    `SAMPLES` x `SAMPLES` grid of points spread over the box's middle half (half its width and height
+    about its centre), those inside the image; NaN where none is finite (out of the image, or sky)."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     h, w = depth.shape
-    out = np.full(len(boxes), np.nan)
-    for i, (x0, y0, x1, y1) in enumerate(np.asarray(boxes, dtype=np.float64)):
-        cx, cy, qw, qh = (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0) / 4, (y1 - y0) / 4
-        c0, c1 = max(int(np.floor(cx - qw)), 0), min(max(int(np.ceil(cx + qw)), int(np.floor(cx)) + 1), w)
-        r0, r1 = max(int(np.floor(cy - qh)), 0), min(max(int(np.ceil(cy + qh)), int(np.floor(cy)) + 1), h)
-        if c0 >= c1 or r0 >= r1:
-            continue
-        patch = depth[r0:r1, c0:c1]
-        patch = patch[np.isfinite(patch) & (patch > 0)]
-        if patch.size:
-            out[i] = float(np.median(patch))
-    return out
+    f = 0.25 + 0.5 * (np.arange(SAMPLES) + 0.5) / SAMPLES
+    xs = b[:, 0, None] + (b[:, 2] - b[:, 0])[:, None] * f        # (N, S)
+    ys = b[:, 1, None] + (b[:, 3] - b[:, 1])[:, None] * f
+    with np.errstate(invalid="ignore"):
+        cols = np.floor(xs)[:, None, :].repeat(SAMPLES, 1)       # (N, S, S)
+        rows = np.floor(ys)[:, :, None].repeat(SAMPLES, 2)
+    inside = (cols >= 0) & (cols < w) & (rows >= 0) & (rows < h)
+    vals = np.full(cols.shape, np.nan)
+    vals[inside] = depth[rows[inside].astype(np.int64), cols[inside].astype(np.int64)]
+    vals[~(np.isfinite(vals) & (vals > 0))] = np.nan
+    vals = np.sort(vals.reshape(len(b), -1), axis=1)              # NaN last
+    k = np.isfinite(vals).sum(1)
+    lo, hi = np.maximum(k - 1, 0) // 2, np.maximum(k, 1) // 2      # the middle one or two of the k finite
+    med = (np.take_along_axis(vals, lo[:, None], 1) + np.take_along_axis(vals, hi[:, None], 1))[:, 0] / 2
+    return np.where(k > 0, med, np.nan)
 
 
 def map_boxes(boxes: np.ndarray, camera: CameraPose, intrinsics: CameraIntrinsics, depth: np.ndarray,
