@@ -38,7 +38,8 @@ AgentFactory = Callable[[Scenario, Environment], "Agent"]  # (quoted: a type ali
 
 @dataclass(frozen=True)
 class LoopSettings:
-    """How the loop runs a mission: camera rate, flight speed, and whether it ends when every EOI is reported."""
+    """How the loop runs a mission: camera rate, flight speed, and whether it ends when the world model is
+    confident of every EOI's report (`WorldModel.confident`)."""
 
     camera_hz: float = 2.0
     speed_mps: float = 10.0
@@ -82,8 +83,9 @@ class Tick:
 
 @dataclass(frozen=True)
 class RunEnd:
-    """How the mission ended: status (time_limit, all_reported, interrupted, error), why, at which simulated
-    time, after how many frames, with which reports; `loop_s` is the wall time of the frame loop alone."""
+    """How the mission ended: status (time_limit, all_reported: every EOI reported with confidence, interrupted,
+    error), why, at which simulated time, after how many frames, with which reports (online: every report made,
+    withdrawn ones included; withdrawn: the withdrawals); `loop_s` is the wall time of the frame loop alone."""
 
     scenario: Scenario
     status: str
@@ -95,6 +97,7 @@ class RunEnd:
     offline: tuple[Report, ...]
     loop_s: float
     agent: Agent | None
+    withdrawn: tuple[Report, ...] = ()
 
 
 @runtime_checkable
@@ -160,7 +163,8 @@ class MissionLoop:
         beliefs = beliefs if beliefs is not None else wm.belief_map()
         self._last_beliefs = beliefs
         return PlanningState(t, float(scenario.mission.time_limit_s) - t, position, self.settings.speed_mps,
-                             scenario.mission, beliefs, wm.coverage.snapshot(), tuple(wm.online), agent.navigator,
+                             scenario.mission, beliefs, wm.coverage.snapshot(), tuple(wm.standing.values()),
+                             agent.navigator,
                              trigger)
 
     def _plan(self, agent: Agent, scenario: Scenario, position: tuple[float, float], trigger: str,
@@ -230,7 +234,6 @@ class MissionLoop:
             for o in self.observers:
                 o.on_start(start)
             dt = 1.0 / self.settings.camera_hz
-            every = {e.id for e in m.eois}
             loop_start = time.perf_counter()
             while self.env.time_s + 1e-9 < m.time_limit_s:
                 reason = self._stop_reason()
@@ -239,7 +242,7 @@ class MissionLoop:
                 tick = self._tick(agent, dt, m.time_limit_s)
                 for o in self.observers:
                     o.on_tick(tick)
-                if self.settings.stop_when_all_reported and {r.eoi_id for r in agent.world_model.online} >= every:
+                if self.settings.stop_when_all_reported and agent.world_model.confident():
                     status = "all_reported"
                     break
                 trigger, beliefs = self._trigger(agent, tick.step, tick.reports)
@@ -264,7 +267,8 @@ class MissionLoop:
             status, offline = ("interrupted" if status != "error" else status), ()
             reason = reason or self._stop_reason() or "SIGINT"
         end = RunEnd(scenario, status, reason, error, self._time(), self._frames,
-                     tuple(wm.online) if wm is not None else (), offline, loop_s, agent)
+                     tuple(wm.online) if wm is not None else (), offline, loop_s, agent,
+                     tuple(wm.withdrawn) if wm is not None else ())
         closing = _close_in_background(agent) if agent is not None else None  # stops while the files are written
         try:
             notify_end(self.observers, end)

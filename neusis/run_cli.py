@@ -98,9 +98,11 @@ def cmd_run(args: argparse.Namespace) -> int:
                 f"{metrics['koz_violations']} KOZ violations")
         if metrics.get("scored"):
             times = ", ".join("-" if t is None else f"{t:.0f} s" for t in metrics["search_time_s"][:metrics["eois"]])
+            n_back = metrics["online"].get("withdrawn", 0)
+            withdrawn = f", {n_back} report{'s' if n_back != 1 else ''} withdrawn" if n_back else ""
             print(f"{metrics['status']}: {sum(metrics['found'].values())}/{metrics['eois']} EOIs found (success "
                   f"{metrics['success_rate']:.2f}), F1 online {metrics['online']['f1']:.2f} / offline "
-                  f"{metrics['offline']['f1']:.2f}, search times {times}; {tail}")
+                  f"{metrics['offline']['f1']:.2f}, search times {times}{withdrawn}; {tail}")
         else:
             print(f"{metrics['status']}: not scored (the scenario has no ground truth for every EOI); {tail}")
         print(f"picture: {out / 'trajectory.png'}  (frames: {out / 'frames.png'}; explain: neusis explain {out})")

@@ -260,3 +260,88 @@ def test_online_report_needs_evidence_updates_on_a_better_candidate_and_explains
     assert "P(match)" in text and "frames: 3, 4" in text and "track ids: 2" in text and "color_red & type_suv" in text
     scored = mission.score_reports(scenario(), [r.to_eoi_report() for r in wm.online])
     assert scored.n_reports == 2 and scored.n_correct_reports == 1  # the first was right (2 m off), the update wrong (14 m)
+
+
+# ------------------------------------------------------------------------------ withdrawal, stopping
+
+BLACK = {"black": 0.95, "gray": 0.05}
+SEDAN = {"sedan": 0.95, "suv": 0.05}
+
+
+def test_a_report_the_model_stops_believing_is_withdrawn_and_the_eoi_is_searched_for_again() -> None:
+    wm = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, withdraw_threshold=0.3))
+    wm.update(frame(1, obs(1, point(20, 20), RED, SUV, track=1)))
+    [made] = wm.update(frame(2, obs(2, point(20, 20), RED, SUV, track=1)))
+    assert made.kind == "online" and set(wm.standing) == {"e1"}
+    out: list = []
+    k = 3
+    while not out:  # the same car, now clearly a black sedan
+        out = wm.update(frame(k, obs(k, point(20, 20), BLACK, SEDAN, track=1)))
+        k += 1
+        assert k < 10, "never withdrawn"
+    [w] = out
+    assert w.kind == "withdrawn" and w.object_id == made.object_id and w.probability < 0.3
+    assert (w.x, w.y) == (made.x, made.y) and w.evidence["withdraws"]["t"] == made.t
+    assert wm.standing == {} and wm.withdrawn == [w] and wm.online == [made]  # the report made still counts
+    assert "withdraws the online report of t=1.0 s" in w.explain()
+    assert not wm.confident()
+    # another car, a red SUV, is reported afresh
+    wm.update(frame(20, obs(20, point(30, 30), RED, SUV, track=2, box=(50, 10, 70, 30))))
+    [again] = wm.update(frame(21, obs(21, point(30, 30), RED, SUV, track=2, box=(50, 10, 70, 30))))
+    assert again.kind == "online" and again.object_id != made.object_id and wm.standing["e1"] == again
+
+
+def test_the_mission_is_confident_only_after_the_report_held_for_confident_s() -> None:
+    wm = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, confident_s=2.0))
+    wm.update(frame(1, obs(1, point(20, 20), RED, SUV)))
+    assert wm.update(frame(2, obs(2, point(20, 20), RED, SUV))) and not wm.confident()  # reported at t=1.0
+    for k in range(3, 8):  # t = 1.5 .. 3.5: no new evidence, the belief holds
+        wm.update(frame(k))
+        assert wm.confident() == (0.5 * k - 1.0 >= 2.0)
+    assert wm.confident()
+    instant = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, confident_s=0.0))
+    instant.update(frame(1, obs(1, point(20, 20), RED, SUV)))
+    instant.update(frame(2, obs(2, point(20, 20), RED, SUV)))
+    assert instant.confident()  # 0 s: the old rule, every EOI has a report
+
+
+def test_doubt_below_the_report_threshold_restarts_the_confidence_clock() -> None:
+    wm = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, withdraw_threshold=0.05,
+                                                                      confident_s=1.0))
+    wm.update(frame(1, obs(1, point(20, 20), RED, SUV, track=1)))
+    wm.update(frame(2, obs(2, point(20, 20), RED, SUV, track=1)))
+    for k in (3, 4):
+        wm.update(frame(k, obs(k, point(20, 20), RED, SEDAN, track=1)))
+    [o] = wm.objects.values()
+    p = wm.match(o, "e1")[0]
+    assert 0.05 <= p < 0.7 and set(wm.standing) == {"e1"}
+    for k in range(5, 10):  # the doubt stays, so the clock never runs
+        wm.update(frame(k))
+        assert not wm.confident()
+
+
+@pytest.mark.parametrize("mode", ["none", "reasoning"])
+def test_modes_without_accumulation_never_withdraw(mode: str) -> None:
+    wm = WorldModel(scenario().mission, knowledge(), WorldModelConfig(mode=mode))
+    wm.update(frame(1, obs(1, point(20, 20), {"red": 1.0}, {"suv": 1.0})))
+    assert set(wm.standing) == {"e1"}
+    for k in (2, 3, 4):
+        assert all(r.kind != "withdrawn" for r in wm.update(frame(k, obs(k, point(20, 20), BLACK, SEDAN))))
+    assert wm.withdrawn == [] and set(wm.standing) == {"e1"}
+
+
+def test_a_withdrawal_threshold_above_the_report_threshold_is_refused() -> None:
+    with pytest.raises(ValueError, match="withdraw_threshold"):
+        WorldModelConfig(report_threshold=0.6, withdraw_threshold=0.7)
+
+
+def test_the_report_file_lists_withdrawals_beside_the_reports_made() -> None:
+    from worldmodel.reports import reports_document
+    wm = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, withdraw_threshold=0.3))
+    for k in (1, 2):
+        wm.update(frame(k, obs(k, point(20, 20), RED, SUV, track=1)))
+    for k in range(3, 10):
+        wm.update(frame(k, obs(k, point(20, 20), BLACK, SEDAN, track=1)))
+    doc = reports_document(wm.online, wm.offline_reports(), None, wm.withdrawn)
+    assert [r["kind"] for r in doc["online"]] == ["online"] and [r["kind"] for r in doc["withdrawn"]] == ["withdrawn"]
+    assert doc["withdrawn"][0]["evidence"]["withdraws"]["kind"] == "online"

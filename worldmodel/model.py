@@ -6,6 +6,13 @@ Modes (the rows of the paper's Table III, plus "none" for the no-world-model bas
   naive      rules, then association and accumulation by the mean (position, scores);
   bayesian   rules, then a Kalman filter per object, gated association (track ids, then
              Mahalanobis distance) and Bayesian attribute updates through a confusion model.
+
+Reports: an EOI is reported online when its best candidate's P(match) reaches `report_threshold`
+(after `min_observations`); in the accumulating modes a standing report whose object's P(match) later
+falls below `withdraw_threshold` is withdrawn (kind "withdrawn", kept in `withdrawn`; the report
+made stays in `online`, so online metrics count it) and the EOI is searched for again. The mission
+may end when every EOI's standing report has stayed at or above `report_threshold` for
+`confident_s` (`confident`), not merely when every EOI has a report.
 """
 
 from __future__ import annotations
@@ -16,7 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 from shapely.geometry import Point
 
 from grid.observations import FrameObservations, Observation
@@ -44,6 +51,10 @@ class WorldModelConfig(BaseModel):
     min_observations: int = Field(2, ge=1, description="observations an object needs before it is reported "
                                                       "(accumulating modes)")
     update_margin: float = Field(0.05, ge=0, description="a new candidate must beat the reported one by this")
+    withdraw_threshold: float = Field(0.5, ge=0, le=1, description="a standing report whose object's P(match) falls "
+                                      "below this is withdrawn and the EOI searched for again (accumulating modes)")
+    confident_s: float = Field(5.0, ge=0, description="the mission may end once every EOI's standing report has "
+                               "stayed at or above report_threshold for this long (simulated s; 0: once reported)")
     moved_m: float = Field(2.0, gt=0, description="a reported object that moved this far is reported again")
     gate_chi2: float = Field(GATE_CHI2_3D_99, gt=0, description="Mahalanobis gate (d^2, 3 dof)")
     naive_gate_m: float = Field(3.0, gt=0, description="association radius of the naive mode")
@@ -58,6 +69,14 @@ class WorldModelConfig(BaseModel):
                                                                 "when set (oracle perception: its report radius)")
     seen_depth_m: float | None = Field(None, gt=0, description="coverage map: and within this planar depth (m), when "
                                                                "set (the depth-measured oracle's radius)")
+
+    @model_validator(mode="after")
+    def _withdraw_below_report(self) -> "WorldModelConfig":
+        """A withdrawal threshold above the report threshold would take back every report at once."""
+        if self.withdraw_threshold > self.report_threshold:
+            raise ValueError(f"withdraw_threshold ({self.withdraw_threshold}) must not exceed report_threshold "
+                             f"({self.report_threshold})")
+        return self
 
 
 @dataclass
@@ -112,7 +131,11 @@ class WorldModel:
                                     max_depth_m=c.seen_depth_m)
         self.belief = BeliefMap(knowledge, self.coverage, c.p_detect, c.false_match)
         self.online: list[Report] = []
+        """Every online report made (first reports and updates), withdrawn ones included."""
+        self.withdrawn: list[Report] = []
+        """One entry per withdrawal: the EOI, the object and its P(match) when the report was taken back."""
         self._reported: dict[str, Report] = {}
+        self._confident_since: dict[str, float | None] = {}
         self.trace: list[dict[str, Any]] = []
         self.t = 0.0
         self._matches: dict[tuple[int, str], tuple[float, dict[str, Any]]] = {}  # valid until the object changes
@@ -123,7 +146,8 @@ class WorldModel:
         return self.config.mode in ("naive", "bayesian")
 
     def update(self, frame_obs: FrameObservations, coverage_cells: np.ndarray | None = None) -> list[Report]:
-        """Take one frame's observations (and the ground cells it saw); the online reports it caused."""
+        """Take one frame's observations (and the ground cells it saw); the online reports it caused, then
+        its withdrawals (kind "withdrawn")."""
         self.t = max(self.t, frame_obs.t)
         if coverage_cells is not None:
             self.coverage.mark(coverage_cells)
@@ -151,7 +175,40 @@ class WorldModel:
                 self._accumulate(target, obs, point.xyz, point.cov)
             target.rules.extend(rules)
             used.add(target.id)
-        return self._report_online()
+        withdrawn = self._withdraw()
+        return self._report_online() + withdrawn
+
+    def _withdraw(self) -> list[Report]:
+        """Take back the standing reports whose object the model no longer believes in (below
+        `withdraw_threshold`); the EOI has no standing report until a candidate passes the threshold again."""
+        if not self.accumulating:  # objects do not persist: nothing to revise
+            return []
+        out = []
+        for eoi, current in list(self._reported.items()):
+            obj = self.objects.get(current.object_id)
+            if obj is None:
+                continue
+            p, terms = self.match(obj, eoi)
+            if p < self.config.withdraw_threshold:
+                evidence = self._evidence(obj, {**terms, "withdraws": {"t": current.t, "kind": current.kind,
+                                                                       "probability": current.probability}})
+                r = Report(eoi, obj.id, current.x, current.y, current.z, self.t, p, "withdrawn", evidence)
+                del self._reported[eoi]
+                self._confident_since.pop(eoi, None)
+                self.withdrawn.append(r)
+                out.append(r)
+        return out
+
+    @property
+    def standing(self) -> dict[str, Report]:
+        """EOI id -> the report that stands for it now (the latest one made and not withdrawn)."""
+        return dict(self._reported)
+
+    def confident(self) -> bool:
+        """Every EOI has a standing report whose object stayed at or above the report threshold for
+        `confident_s` (the mission's stopping rule)."""
+        return all(self._reported.get(e) is not None and (since := self._confident_since.get(e)) is not None
+                   and self.t - since >= self.config.confident_s - 1e-9 for e in self.descriptions)
 
     def _new_object(self, obs: Observation, z: np.ndarray, R: np.ndarray) -> WorldObject:
         bayes = self.config.mode == "bayesian"
@@ -279,9 +336,21 @@ class WorldModel:
                 kind = "update"
             r = self._report(eoi, best, best_p, best_terms, kind)
             self._reported[eoi] = r
+            self._confident_since[eoi] = self.t
             self.online.append(r)
             out.append(r)
+        self._track_confidence()
         return out
+
+    def _track_confidence(self) -> None:
+        """Since when each standing report's object has stayed at or above the report threshold."""
+        for eoi, current in self._reported.items():
+            obj = self.objects.get(current.object_id) if self.accumulating else None
+            p = self.match(obj, eoi)[0] if obj is not None else current.probability
+            if p < self.config.report_threshold:
+                self._confident_since[eoi] = None
+            elif self._confident_since.get(eoi) is None:
+                self._confident_since[eoi] = self.t
 
     def offline_reports(self) -> list[Report]:
         """The best candidate for each EOI at the end of the mission (none for an EOI with no candidate)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,7 +20,7 @@ class Report:
     z: float
     t: float
     probability: float
-    kind: str  # "online" | "update" | "offline"
+    kind: str  # "online" | "update" | "offline" | "withdrawn" (a standing report taken back)
     evidence: dict[str, Any] = field(default_factory=dict)
 
     def to_eoi_report(self) -> EOIReport:
@@ -30,6 +31,11 @@ class Report:
         e = self.evidence
         lines = [f"{self.kind} report for {self.eoi_id} at t={self.t:.1f} s: object {self.object_id} at "
                  f"({self.x:.1f}, {self.y:.1f}, {self.z:.1f}), P(match) = {self.probability:.3f}"]
+        if "withdraws" in e:
+            w = e["withdraws"]
+            lines.append(f"  withdraws the {w.get('kind', 'online')} report of t={w.get('t', 0.0):.1f} s "
+                         f"(then P(match) = {w.get('probability', 0.0):.3f}): the belief fell below the "
+                         "withdrawal threshold; the EOI is searched for again")
         if "p_attributes" in e:
             lines.append(f"  P(attributes satisfy '{e.get('formula', '')}') = {e['p_attributes']:.3f} x "
                          f"P(inside an allowed AOI) = {e.get('p_inside', 1.0):.3f}")
@@ -66,8 +72,9 @@ def report_json(r: Report) -> dict[str, Any]:
             "probability": r.probability, "kind": r.kind, "evidence": r.evidence}
 
 
-def reports_document(online: list[Report] | tuple[Report, ...], offline: list[Report] | tuple[Report, ...],
-                     extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The report file (`report.json` of a run): online and offline reports with their evidence."""
+def reports_document(online: Sequence[Report], offline: Sequence[Report], extra: dict[str, Any] | None = None,
+                     withdrawn: Sequence[Report] = ()) -> dict[str, Any]:
+    """The report file (`report.json` of a run): online reports (every one made, withdrawn ones included),
+    withdrawals, and offline reports, with their evidence."""
     return {"format": REPORTS_FORMAT, **(extra or {}), "online": [report_json(r) for r in online],
-            "offline": [report_json(r) for r in offline]}
+            "withdrawn": [report_json(r) for r in withdrawn], "offline": [report_json(r) for r in offline]}

@@ -73,8 +73,12 @@ class EventLogObserver(LoopObserver):
                        z=round(step.pose.z, 2), observations=len(fo.observations), objects=len(wm.objects),
                        grid_ms=round(tick.grid_s * 1000, 1))
         for r in tick.reports:
-            self.log.write("report", r.t, eoi=r.eoi_id, kind=r.kind, x=r.x, y=r.y, z=r.z,
-                           probability=round(r.probability, 4), object=r.object_id)
+            if r.kind == "withdrawn":
+                self.log.write("withdrawn", r.t, eoi=r.eoi_id, object=r.object_id,
+                               probability=round(r.probability, 4), report_t=r.evidence.get("withdraws", {}).get("t"))
+            else:
+                self.log.write("report", r.t, eoi=r.eoi_id, kind=r.kind, x=r.x, y=r.y, z=r.z,
+                               probability=round(r.probability, 4), object=r.object_id)
 
     def on_plan(self, planned: Planned) -> None:
         self.log.write("plan", planned.t, trigger=planned.trigger, **_plan_data(planned.plan))

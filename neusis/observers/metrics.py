@@ -83,12 +83,14 @@ def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: f
     world = world or resolve_world(scenario)  # once, for both scores and the bound
     on = score_reports(scenario, [r.to_eoi_report() for r in end.online], world)
     off = score_reports(scenario, [r.to_eoi_report() for r in end.offline], world)
+    taken_back = score_reports(scenario, [r.to_eoi_report() for r in end.withdrawn], world)
     times = on.search_times()
     return {
         **base, "scored": True,
         "success_rate": on.success_rate,
         "online": {"precision": on.precision, "recall": on.recall, "f1": on.f1, "reports": on.n_reports,
-                   "correct": on.n_correct_reports},
+                   "correct": on.n_correct_reports, "withdrawn": taken_back.n_reports,
+                   "withdrawn_correct": taken_back.n_correct_reports},
         "offline": {"precision": off.precision, "recall": off.recall, "f1": off.f1, "reports": off.n_reports,
                     "correct": off.n_correct_reports, "success_rate": off.success_rate},
         "search_time_s": [times[i] if i < len(times) else None for i in range(max(4, n))],

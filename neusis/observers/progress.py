@@ -25,11 +25,12 @@ class ProgressBar(LoopObserver):
 
     def on_tick(self, tick: Tick) -> None:
         wm = tick.world_model
-        found = len({r.eoi_id for r in wm.online})
+        found = len(wm.standing)  # reports made and not withdrawn
+        withdrawn = f" ({len(wm.withdrawn)} withdrawn)" if wm.withdrawn else ""
         t = tick.step.t
         done = int(self.width * t / self.limit)
         self.stream.write(f"\r[{'#' * done}{'.' * (self.width - done)}] t {t:5.1f}/{self.limit:g} s  EOIs reported "
-                          f"{found}/{self.eois}  objects {len(wm.objects):3d}  wall "
+                          f"{found}/{self.eois}{withdrawn}  objects {len(wm.objects):3d}  wall "
                           f"{time.perf_counter() - self.wall0:5.1f} s")
         self.stream.flush()
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 from mission import atomic_write_text
@@ -21,8 +22,8 @@ class ReportWriter(LoopObserver):
         self.config_name = config_name
         self.seed: int | None = None
 
-    def write(self, online: tuple[Report, ...] | list[Report], offline: tuple[Report, ...] | list[Report]) -> None:
-        doc = reports_document(online, offline, {"scenario_seed": self.seed, "config": self.config_name})
+    def write(self, online: Sequence[Report], offline: Sequence[Report], withdrawn: Sequence[Report] = ()) -> None:
+        doc = reports_document(online, offline, {"scenario_seed": self.seed, "config": self.config_name}, withdrawn)
         atomic_write_text(self.path, json.dumps(doc, indent=1, default=json_default) + "\n")
 
     def on_start(self, start: RunStart) -> None:
@@ -30,8 +31,8 @@ class ReportWriter(LoopObserver):
 
     def on_tick(self, tick: Tick) -> None:
         if tick.reports:
-            self.write(tick.world_model.online, [])
+            self.write(tick.world_model.online, [], tick.world_model.withdrawn)
 
     def on_end(self, end: RunEnd) -> None:
         self.seed = end.scenario.world.seed
-        self.write(end.online, end.offline)
+        self.write(end.online, end.offline, end.withdrawn)
