@@ -24,6 +24,7 @@ from snac import Footprint, Navigator, Planner, PlannerContext, planners, swath_
 from tools import Registry, ToolResources
 from tools.toolkit import ObjectInfo
 from worldmodel import WorldKnowledge, WorldModel
+from worldmodel.calibration import attribute_models
 
 from .run_config import ConfigError, RunConfig
 
@@ -94,9 +95,15 @@ def make_grid(config: RunConfig, descriptions: Mapping[str, Description], resour
 
 def make_world_model(config: RunConfig, scenario: Scenario, env: Environment,
                      descriptions: Mapping[str, Description]) -> WorldModel:
-    """The configuration's world model over the environment's prior maps."""
-    return WorldModel(scenario.mission, WorldKnowledge.from_scenario(scenario, env.prior_maps()), config.worldmodel,
-                      descriptions=descriptions)
+    """The configuration's world model over the environment's prior maps, with the attribute models of its
+    perception under the scenario's weather and time of day (`worldmodel.calibration.attribute_models`: the
+    UAV knows the time and senses fog, rain and snow)."""
+    wm = config.worldmodel
+    colour, car_type = attribute_models(config.perception, scenario.world.weather, scenario.world.time_of_day,
+                                        config.confusion, config.tool_config().backends, wm.colour_accuracy,
+                                        wm.type_accuracy)
+    return WorldModel(scenario.mission, WorldKnowledge.from_scenario(scenario, env.prior_maps()), wm,
+                      colour_model=colour, type_model=car_type, descriptions=descriptions)
 
 
 def make_navigator(config: RunConfig, scenario: Scenario) -> Navigator:

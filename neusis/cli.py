@@ -191,9 +191,10 @@ def build_parser() -> argparse.ArgumentParser:
     perception = sub.add_parser("perception", help="perception benchmark (tool backends on rendered frames)",
                                 description="Evaluate the tool backends on frames rendered from evaluation seeds.")
     perception_sub = perception.add_subparsers(dest="action", required=True, metavar="ACTION")
-    from .perception_eval import add_eval_parser
+    from .perception_eval import add_eval_parser, add_fit_confusion_parser
 
     add_eval_parser(perception_sub)
+    add_fit_confusion_parser(perception_sub)
     train = sub.add_parser("train", help="train the simulator-trained backends",
                            description="Train models from simulator frames of training seeds (< 50000).")
     train_sub = train.add_subparsers(dest="action", required=True, metavar="WHAT")

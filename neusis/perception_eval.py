@@ -177,6 +177,8 @@ class _Item:
     colour: str | None
     car_type: str | None
     point: np.ndarray | None
+    colour_scores: dict[str, float] | None = None
+    type_scores: dict[str, float] | None = None
 
 
 def run_chain(kit: Toolkit, frame: Frame) -> tuple[list[_Item], dict[int, int], float, int]:
@@ -193,19 +195,23 @@ def run_chain(kit: Toolkit, frame: Frame) -> tuple[list[_Item], dict[int, int], 
             mask = kit.segment(frame, d)
         except ValueError:
             mask, failures = None, failures + 1
+        colour_scores: dict[str, float] | None = None
+        type_scores: dict[str, float] | None = None
         try:
-            colour = kit.classify_object_attributes(frame, d, list(CAR_COLORS)).best()[0]
+            colour_scores = dict(kit.classify_object_attributes(frame, d, list(CAR_COLORS)).probs)
+            colour = max(colour_scores, key=colour_scores.__getitem__)
         except ValueError:
             colour, failures = None, failures + 1
         try:
-            car_type = kit.classify_object_types(frame, d, list(CAR_TYPES)).best()[0]
+            type_scores = dict(kit.classify_object_types(frame, d, list(CAR_TYPES)).probs)
+            car_type = max(type_scores, key=type_scores.__getitem__)
         except ValueError:
             car_type, failures = None, failures + 1
         try:
             point: np.ndarray | None = kit.project_to_3d(frame, mask if mask is not None else d).xyz
         except ValueError:
             point, failures = None, failures + 1
-        items.append(_Item(d, mask, colour, car_type, point))
+        items.append(_Item(d, mask, colour, car_type, point, colour_scores, type_scores))
     tracks = kit.track(frame, dets)
     ms = (time.perf_counter() - t0) * 1000
     index = {id(d): i for i, d in enumerate(dets)}
@@ -233,6 +239,9 @@ class _GTRecord:
     type_pred: str | None = None
     err_pointcloud: float | None = None
     err_bbox: float | None = None
+    seg_id: int = -1
+    colour_scores: dict[str, float] | None = None
+    type_scores: dict[str, float] | None = None
 
 
 @dataclass
@@ -451,7 +460,8 @@ def evaluate(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], frames
 
 def _evaluate_flight(scenario: Scenario, poses: Sequence[CameraPose], windows: Sequence[Sequence[int]],
                      chosen: dict[str, ToolConfig], registry: Registry, sim_config: SimConfig,
-                     checkpoint_dir: Path | None) -> tuple[dict[str, _Stats], dict[str, dict[str, str]], int]:
+                     checkpoint_dir: Path | None,
+                     localise: bool = True) -> tuple[dict[str, _Stats], dict[str, dict[str, str]], int]:
     """Every configuration on the same frames of one scenario's flight: their statistics, the backends each
     picked, and the number of cars in the world."""
     sim = BuiltinSimulator(sim_config)
@@ -473,14 +483,14 @@ def _evaluate_flight(scenario: Scenario, poses: Sequence[CameraPose], windows: S
                 frame = sim.render(poses[pi])
                 cars = visible_cars(frame, truths)
                 for n, kit in kits.items():
-                    _score_frame(kit, frame, cars, local[n], last_track[n])
+                    _score_frame(kit, frame, cars, local[n], last_track[n], localise)
     finally:
         sim.close()
     return local, {n: dict(sorted(k.choice.items())) for n, k in kits.items()}, len(truths)
 
 
 def _score_frame(kit: Toolkit, frame: Frame, cars: list[VisibleCar], s: _Stats,
-                 last_track: dict[int, int]) -> None:
+                 last_track: dict[int, int], localise: bool = True) -> None:
     items, track_of, ms, failures = run_chain(kit, frame)
     s.frames += 1
     s.latency_ms.append(ms)
@@ -495,12 +505,14 @@ def _score_frame(kit: Toolkit, frame: Frame, cars: list[VisibleCar], s: _Stats,
     for j, c in enumerate(cars):
         if not c.counted:
             continue
-        rec = _GTRecord(c.range_m, c.visibility, j in car_to_det, c.truth.spec.color, c.truth.spec.type)
+        rec = _GTRecord(c.range_m, c.visibility, j in car_to_det, c.truth.spec.color, c.truth.spec.type,
+                        seg_id=c.truth.seg_id)
         if rec.tp:
             i = car_to_det[j]
             it = items[i]
             rec.colour_pred, rec.type_pred = it.colour, it.car_type
-            for method in ("pointcloud", "bbox_center"):
+            rec.colour_scores, rec.type_scores = it.colour_scores, it.type_scores
+            for method in (("pointcloud", "bbox_center") if localise else ()):
                 p = _project(kit, frame, it, method)
                 err = float(np.linalg.norm(p.xyz - c.truth.centre)) if p is not None else None
                 if method == "pointcloud":
@@ -676,6 +688,210 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.out:
         paths = write_results(res, Path(args.out))
         print(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+# ----------------------------------------------------------------------------------------------- calibration fit
+
+CONFUSION_FORMAT = "neusis-confusion/1"
+#: The fit's frame cadence: the mission's camera (2 Hz at 10 m/s), so repeated looks are as correlated as in a run.
+FIT_FRAME_INTERVAL_S = 0.5
+
+
+def fit_confusion(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], frames: int = 20, window: int = 20,
+                  config: str = "neusis", size: tuple[int, int] = (320, 240),
+                  frame_interval_s: float = FIT_FRAME_INTERVAL_S, pseudo: float = 1.0, strength: float = 20.0,
+                  render_threads: int = 2, progress: TextIO | None = sys.stderr,
+                  command: str | None = None) -> dict[str, Any]:
+    """Measure a configuration's colour and type classifiers on TRAINING seeds: a `neusis-confusion/1` document.
+
+    The chain of `evaluate` runs on `frames` frames per seed and condition, in windows of `window`
+    consecutive frames `frame_interval_s` apart (default the mission camera's 0.5 s); every detection
+    matched to a counted car gives one (truth, top label) count per attribute, under its condition,
+    and one look of that car (seed, condition, car) for the correlation rho. Matrices and rho are
+    fitted by `worldmodel.calibration` (smoothing toward the pooled matrix: `pseudo` Laplace counts
+    on it, `strength` pseudo-looks per row of a condition)."""
+    from mission import TRAINING_SEEDS
+    from worldmodel.calibration import LABELS, TOOLS, file_sha256, fit_rho, icc, smoothed_matrices
+
+    t_start = time.perf_counter()
+    bad = [x for x in seeds if x not in TRAINING_SEEDS]
+    if bad:
+        raise EvalError(f"seed(s) {', '.join(map(str, bad))} are not training seeds "
+                        f"({TRAINING_SEEDS.start}-{TRAINING_SEEDS.stop - 1}): the calibration must not see "
+                        f"evaluation scenes")
+    if frames < 1 or window < 1:
+        raise EvalError("--frames and --window must be at least 1")
+    if not (math.isfinite(frame_interval_s) and frame_interval_s > 0):
+        raise EvalError(f"--frame-interval must be a positive number of seconds, got {frame_interval_s}")
+    registry = Registry.discover()
+    chosen, skipped = available_configs([config], registry)
+    if not chosen:
+        raise EvalError(f"configuration {config!r} cannot run: {skipped.get(config)}")
+    cfg = chosen[config]
+    preset = PRESETS[config]
+    sim_config = SimConfig(width=size[0], height=size[1], segmentation=True, render_threads=render_threads)
+    pitch = math.radians(sim_config.gimbal_pitch_deg)
+    cond_names = [f"{w}/{t}" for w, t in conditions]
+    records: dict[str, list[tuple[int, _GTRecord]]] = {c: [] for c in cond_names}
+    n_frames = 0
+    for seed in seeds:
+        for (weather, tod), cond in zip(conditions, cond_names):
+            t0 = time.perf_counter()
+            scenario = generate_scenario(GeneratorRequest(seed=seed, weather=weather, time_of_day=tod))  # type: ignore[arg-type]
+            poses = flight_poses(scenario, SPEED_MPS * frame_interval_s, pitch)
+            windows = select_frames(len(poses), frames, window)
+            local, _, _ = _evaluate_flight(scenario, poses, windows, chosen, registry, sim_config, None, localise=False)
+            recs = [g for g in local[config].gt if g.tp]
+            records[cond] += [(seed, g) for g in recs]
+            n_frames += sum(map(len, windows))
+            _log(progress, f"fit-confusion: seed {seed} {cond}: {sum(map(len, windows))} frames, {len(recs)} "
+                           f"looks [{time.perf_counter() - t0:.1f} s]")
+    attributes: dict[str, Any] = {}
+    for attr, truth_of, pred_of, scores_of in (
+            ("colour", lambda g: g.colour, lambda g: g.colour_pred, lambda g: g.colour_scores),
+            ("type", lambda g: g.car_type, lambda g: g.type_pred, lambda g: g.type_scores)):
+        labels = LABELS[attr]
+        idx = {lab: i for i, lab in enumerate(labels)}
+        counts = {}
+        for c in cond_names:
+            m = np.zeros((len(labels), len(labels)), dtype=np.int64)
+            for _, g in records[c]:
+                if pred_of(g) in idx:
+                    m[idx[truth_of(g)], idx[pred_of(g)]] += 1
+            counts[c] = m
+        pooled, mats = smoothed_matrices(counts, pseudo, strength)
+        clusters: dict[tuple[int, str, int], list[_GTRecord]] = {}
+        for c in cond_names:
+            for seed, g in records[c]:
+                if scores_of(g) is not None:
+                    clusters.setdefault((seed, c, g.seg_id), []).append(g)
+        fit_clusters = []
+        for (_, c, _), gs in clusters.items():
+            rows = []
+            for g in gs:
+                sc = scores_of(g)
+                v = np.array([float(sc.get(lab, 0.0)) for lab in labels])
+                v = v / v.sum() if v.sum() > 0 else np.full(len(labels), 1 / len(labels))
+                rows.append(np.log(np.maximum(mats[c] @ v, 1e-12)))
+            fit_clusters.append((idx[truth_of(gs[0])], np.array(rows)))
+        rho, grid, curve = fit_rho(fit_clusters)
+        rho_icc = icc([[float(pred_of(g) != truth_of(g)) for g in gs] for gs in clusters.values()])
+        sizes = [len(gs) for gs in clusters.values()]
+        total = sum(counts.values())
+        attributes[attr] = {
+            "labels": list(labels), "tool": TOOLS[attr], "rows": "truth", "columns": "prediction",
+            "rho": rho, "rho_icc": rho_icc, "rho_grid": grid, "rho_log_lik": [round(v, 3) for v in curve],
+            "objects": len(clusters), "looks_per_object": {"mean": float(np.mean(sizes)) if sizes else None,
+                                                           "max": max(sizes, default=0)},
+            "pooled": {"n": int(total.sum()), "accuracy": float(np.trace(total) / max(total.sum(), 1)),
+                       "counts": total.tolist(), "matrix": np.round(pooled, 6).tolist()},
+            "conditions": {c: {"n": int(counts[c].sum()),
+                               "accuracy": float(np.trace(counts[c]) / counts[c].sum()) if counts[c].sum() else None,
+                               "objects": sum(1 for k in clusters if k[1] == c),
+                               "counts": counts[c].tolist(), "matrix": np.round(mats[c], 6).tolist()}
+                           for c in cond_names},
+        }
+        for d in [attributes[attr]["pooled"], *attributes[attr]["conditions"].values()]:  # rows sum to 1 again
+            m = np.array(d["matrix"])
+            d["matrix"] = (m / m.sum(axis=1, keepdims=True)).tolist()
+    backends = dict(cfg.backends)
+    weights = None
+    wfile = Path(str(cfg.options.get("classify_object_attributes/neural", {}).get("weights", "carnet.pt")))
+    wpath = wfile if wfile.is_absolute() else ToolResources().weights_dir / wfile
+    if backends.get("classify_object_attributes") == "neural" and wpath.is_file():
+        weights = {"file": wpath.name, "sha256": file_sha256(wpath)}
+    return {
+        "format": CONFUSION_FORMAT,
+        "perception": preset.perception,
+        "config": config,
+        "backends": {t: backends[t] for t in ("find", "segment", "classify_object_attributes",
+                                              "classify_object_types") if t in backends},
+        "weights": weights,
+        "command": command,
+        "seeds": list(seeds),
+        "conditions": cond_names,
+        "frames_per_seed_and_condition": frames, "window_frames": window, "frame_interval_s": frame_interval_s,
+        "size": f"{size[0]}x{size[1]}", "frames_rendered": n_frames,
+        "match": {"radius_m": MATCH_RADIUS_M, "min_gt_pixels": MIN_GT_PIXELS},
+        "smoothing": {"pseudo": pseudo, "strength": strength,
+                      "rule": "P[c] = (N_all[c] + pseudo) / (|N_all[c]| + pseudo L); "
+                              "C_cond[c] = (N_cond[c] + strength P[c]) / (|N_cond[c]| + strength)"},
+        "attributes": attributes,
+        "rho_fit": "argmax over the grid of sum over cars of log P(true label | its looks), tempered posterior "
+                   "with n_eff = n / (1 + (n - 1) rho); rho_icc: ANOVA intra-class correlation of errors",
+        "runtime_s": round(time.perf_counter() - t_start, 1),
+    }
+
+
+def format_confusion_summary(doc: dict[str, Any]) -> str:
+    """A few lines on a calibration document: looks, accuracy and rho per attribute and condition."""
+    lines = [f"calibration of {doc['config']} (perception {doc['perception']}): seeds {doc['seeds'][0]}.."
+             f"{doc['seeds'][-1]} ({len(doc['seeds'])}), {doc['frames_rendered']} frames, {doc['runtime_s']} s"]
+    for a, d in doc["attributes"].items():
+        icc_txt = "-" if d["rho_icc"] is None else f"{d['rho_icc']:.3f}"
+        lines.append(f"{a}: rho {d['rho']:.2f} (ICC of errors {icc_txt}), {d['objects']} cars, "
+                     f"{d['pooled']['n']} looks, accuracy {d['pooled']['accuracy']:.3f}")
+        for c, v in d["conditions"].items():
+            acc = "-" if v["accuracy"] is None else f"{v['accuracy']:.3f}"
+            lines.append(f"  {c:12} {v['n']:6d} looks  {v['objects']:4d} cars  accuracy {acc}")
+    return "\n".join(lines) + "\n"
+
+
+def add_fit_confusion_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the `fit-confusion` subcommand (for `neusis perception fit-confusion`)."""
+    from worldmodel.calibration import CALIBRATIONS
+
+    p = subparsers.add_parser(
+        "fit-confusion", help="measure a perception's colour/type confusion per condition on training seeds",
+        description="Run a configuration's chain (default the neusis preset: CarNet) on frames of TRAINING seeds "
+                    "under every weather x time-of-day condition, count (truth, top label) of colour and type for "
+                    "every detection matched to a car, smooth each condition's matrix toward the pooled one, fit "
+                    "the correlation rho of repeated looks at one car, and write a neusis-confusion/1 file (the "
+                    "world model's measured calibration, worldmodel.calibration).")
+    p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("1000..1003"),
+                   help="training seeds, A..B and/or a comma list (default 1000..1003, disjoint from CarNet's "
+                        "training scenes 0..63)")
+    p.add_argument("--conditions", type=parse_conditions, default=None,
+                   help="WEATHER/TIME list (default every weather x every time of day)")
+    p.add_argument("--frames", type=positive, default=20, help="frames per seed and condition (default 20)")
+    p.add_argument("--window", type=positive, default=20, help="consecutive frames per window (default 20)")
+    p.add_argument("--config", default="neusis", help="run preset whose perception is measured (default neusis)")
+    p.add_argument("--frame-interval", type=float, default=FIT_FRAME_INTERVAL_S, metavar="SECONDS",
+                   help=f"seconds between frames (default {FIT_FRAME_INTERVAL_S:g}, the mission camera)")
+    p.add_argument("--size", type=parse_size, default=(320, 240), help="frame size WIDTHxHEIGHT (default 320x240)")
+    p.add_argument("--pseudo", type=float, default=1.0, help="Laplace counts on the pooled matrix (default 1)")
+    p.add_argument("--strength", type=float, default=20.0,
+                   help="pseudo-looks per row pulling a condition toward the pooled matrix (default 20)")
+    p.add_argument("--render-threads", type=positive, default=2, help="renderer threads (default 2)")
+    p.add_argument("--out", type=Path, default=CALIBRATIONS["default"],
+                   help="the file to write (default tools/weights/carnet.confusion.json)")
+    p.set_defaults(func=cmd_fit_confusion)
+    return p
+
+
+def cmd_fit_confusion(args: argparse.Namespace) -> int:
+    """Fit and write a calibration file; 0 on success, 2 on bad input."""
+    conds = list(args.conditions) if args.conditions else [(w, t) for w in WEATHERS for t in TIMES_OF_DAY]
+    seeds = list(args.seeds)
+    seed_txt = (f"{seeds[0]}..{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1))
+                else ",".join(map(str, seeds)))
+    command = (f"neusis perception fit-confusion --seeds {seed_txt} --frames {args.frames} --window {args.window} "
+               f"--config {args.config} --frame-interval {args.frame_interval:g} --size {args.size[0]}x{args.size[1]} "
+               f"--pseudo {args.pseudo:g} --strength {args.strength:g}"
+               + ("" if not args.conditions else " --conditions " + ",".join(f"{w}/{t}" for w, t in conds))
+               + f" --out {args.out}")
+    try:
+        doc = fit_confusion(seeds, conds, frames=args.frames, window=args.window, config=args.config,
+                            size=args.size, frame_interval_s=args.frame_interval, pseudo=args.pseudo,
+                            strength=args.strength, render_threads=args.render_threads, progress=sys.stderr,
+                            command=command)
+    except EvalError as exc:
+        print(f"neusis: error: {exc}", file=sys.stderr)
+        return 2
+    atomic_write_text(Path(args.out), json.dumps(doc, indent=1) + "\n")
+    sys.stdout.write(format_confusion_summary(doc))
+    print(f"wrote {args.out}")
     return 0
 
 

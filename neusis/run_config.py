@@ -77,6 +77,11 @@ class RunConfig(BaseModel):
     height: int = Field(240, ge=48, le=1080)
     sandbox: SandboxConfig = SandboxConfig()
     worldmodel: WorldModelConfig = WorldModelConfig()
+    confusion: Literal["measured", "generic"] = Field(
+        "measured", description="the world model's attribute classifier models: measured (the perception's "
+                                "calibration file per weather and time of day, with correlated looks discounted; "
+                                "worldmodel.calibration) or generic (worldmodel colour_accuracy/type_accuracy, "
+                                "independent looks); perceptions without a calibration always get generic")
     llm: LLMSettings = LLMSettings()
 
     @model_validator(mode="after")

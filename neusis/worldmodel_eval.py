@@ -32,6 +32,7 @@ from mission.schema import Scenario
 from mission.scoring import score_reports
 from sim import CameraViews
 from worldmodel import CoverageMap, Report, WorldKnowledge, WorldModel, WorldModelConfig
+from worldmodel.calibration import Confusion, attribute_models
 from worldmodel.reports import reports_document as reports_json
 
 from .agent import make_environment, make_grid, parse_descriptions, tool_resources
@@ -56,6 +57,9 @@ class Stream:
     coverage: list[np.ndarray]
     maps: Any
     seconds: float
+    perception: str = "default"
+    """The recording configuration's perception and tool backends (which attribute models replay uses)."""
+    backends: dict[str, str] | None = None
 
     def save(self, path: Path) -> None:
         atomic_write(path, lambda fh: pickle.dump({"format": STREAM_FORMAT, "stream": self}, fh,
@@ -93,7 +97,8 @@ def record(seed: int, weather: str, time_of_day: str, frames: int | None = None,
                 cells.append(coverage.cells_seen_in(frame))
     finally:
         env.close()
-    s = Stream(scenario, f"{weather}/{time_of_day}", out, cells, maps, time.perf_counter() - t0)
+    s = Stream(scenario, f"{weather}/{time_of_day}", out, cells, maps, time.perf_counter() - t0,
+               config.perception, dict(config.tool_config().backends))
     if log:
         n_obs = sum(len(f.observations) for f in out)
         print(f"worldmodel eval: recorded seed {seed} {s.condition}: {len(out)} frames, {n_obs} observations "
@@ -101,9 +106,17 @@ def record(seed: int, weather: str, time_of_day: str, frames: int | None = None,
     return s
 
 
-def replay(stream: Stream, config: WorldModelConfig) -> tuple[WorldModel, list[Report], list[Report]]:
-    """Run one world-model configuration over a stream: the model, its online and offline reports."""
-    wm = WorldModel(stream.scenario.mission, WorldKnowledge.from_scenario(stream.scenario, stream.maps), config)
+def replay(stream: Stream, config: WorldModelConfig,
+           confusion: Confusion = "measured") -> tuple[WorldModel, list[Report], list[Report]]:
+    """Run one world-model configuration over a stream: the model, its online and offline reports.
+
+    The attribute models are those of the stream's perception under its scenario's condition, `measured` or
+    `generic` (`worldmodel.calibration.attribute_models`, as `neusis.agent.make_world_model`)."""
+    w = stream.scenario.world
+    colour, car_type = attribute_models(stream.perception, w.weather, w.time_of_day, confusion, stream.backends,
+                                        config.colour_accuracy, config.type_accuracy)
+    wm = WorldModel(stream.scenario.mission, WorldKnowledge.from_scenario(stream.scenario, stream.maps), config,
+                    colour_model=colour, type_model=car_type)
     for fo, cells in zip(stream.frames, stream.coverage):
         wm.update(fo, cells)
     return wm, list(wm.online), wm.offline_reports()

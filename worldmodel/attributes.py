@@ -1,8 +1,21 @@
 """Discrete attribute beliefs (colour, type) updated by Bayes' rule through a classifier confusion model.
 
 The classifier's output s (a distribution over labels) is soft evidence: its likelihood under true
-label c is L(c) = sum_k s_k C[c, k], where C[c, k] = P(classifier says k | true c). The posterior is
-prior(c) * prod_i L_i(c), normalised: evidence multiplies, it is not averaged.
+label c is L(c) = sum_k s_k C[c, k], where C[c, k] = P(classifier says k | true c).
+
+Repeated looks at one object are not independent: the same car in the same light is mis-seen the
+same way again (a white SUV in fog at dusk looks silver from every lane). The belief therefore keeps
+the sum of the log-likelihoods and tempers it by the Kish design effect of its model's correlation
+rho (`ConfusionModel.rho`, the correlation of repeated observations of one object under one
+condition; 0 = independent):
+
+    log P(c | s_1..s_n) = log prior(c) + (n_eff / n) * sum_i log L_i(c) - log Z,
+    n_eff = n / (1 + (n - 1) * rho)
+
+so n observations count as n_eff independent ones: rho = 0 gives the independent product
+prior(c) * prod_i L_i(c); rho = 1 gives n identical observations the weight of one (the geometric
+mean of the likelihoods); n_eff never exceeds 1 / rho, however often the object is seen. The
+measured matrices and rho of a perception come from `worldmodel.calibration`.
 """
 
 from __future__ import annotations
@@ -17,17 +30,26 @@ from mission.vocabulary import CAR_COLORS, CAR_TYPES, NEIGHBOUR_COLORS
 
 @dataclass(frozen=True, eq=False)
 class ConfusionModel:
-    """C[true, predicted] over `labels` (rows sum to 1)."""
+    """C[true, predicted] over `labels` (rows sum to 1), and the correlation `rho` of repeated
+    observations of one object (see the module docstring; 0 = independent evidence)."""
 
     labels: tuple[str, ...]
     matrix: np.ndarray
+    rho: float = 0.0
 
     def __post_init__(self) -> None:
         n = len(self.labels)
         m = np.asarray(self.matrix, dtype=np.float64)
         if m.shape != (n, n) or (m < 0).any() or not np.allclose(m.sum(axis=1), 1.0, atol=1e-6):
             raise ValueError(f"a confusion matrix over {n} labels must be {n} x {n} with rows summing to 1")
+        if not 0.0 <= float(self.rho) <= 1.0:
+            raise ValueError(f"rho must be in [0, 1], got {self.rho}")
         object.__setattr__(self, "matrix", m)
+        object.__setattr__(self, "rho", float(self.rho))
+
+    def evidence_weight(self, n: int) -> float:
+        """n_eff / n = 1 / (1 + (n - 1) rho): the weight of each of n observations of one object."""
+        return 1.0 / (1.0 + max(n - 1, 0) * self.rho)
 
     @classmethod
     def from_accuracy(cls, labels: Sequence[str], accuracy: float,
@@ -76,21 +98,31 @@ def default_type_model(accuracy: float = 0.9) -> ConfusionModel:
 
 @dataclass
 class AttributeBelief:
-    """A posterior over one attribute's labels (uniform prior), and how many observations it holds."""
+    """A posterior over one attribute's labels, and how many observations it holds.
+
+    `log_post` given at construction is the (log) prior, uniform when omitted; `log_lik` is the sum of
+    the observations' log-likelihoods, tempered by `model.evidence_weight(n)` (module docstring)."""
 
     model: ConfusionModel
     log_post: np.ndarray = field(default=None)  # type: ignore[assignment]
     n: int = 0
+    log_lik: np.ndarray = field(default=None)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
+        k = len(self.model.labels)
         if self.log_post is None:
-            self.log_post = np.full(len(self.model.labels), -np.log(len(self.model.labels)))
+            self.log_post = np.full(k, -np.log(k))
+        self.log_post = np.asarray(self.log_post, dtype=np.float64)
+        self._log_prior = self.log_post - np.logaddexp.reduce(self.log_post)
+        if self.log_lik is None:
+            self.log_lik = np.zeros(k)
 
     def update(self, scores: Mapping[str, float]) -> None:
-        """Bayes' rule with one classifier output."""
-        self.log_post = self.log_post + np.log(np.maximum(self.model.likelihood(scores), 1e-12))
-        self.log_post -= np.logaddexp.reduce(self.log_post)
+        """Bayes' rule with one classifier output (tempered for correlated repeats)."""
+        self.log_lik = self.log_lik + np.log(np.maximum(self.model.likelihood(scores), 1e-12))
         self.n += 1
+        lp = self._log_prior + self.model.evidence_weight(self.n) * self.log_lik
+        self.log_post = lp - np.logaddexp.reduce(lp)
 
     @property
     def probs(self) -> dict[str, float]:
