@@ -250,9 +250,11 @@ def cmd_explain(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         print(f"neusis: error: {path}: {exc}", file=sys.stderr)
         return 2
-    for section in ("online", "offline"):
+    for section in ("online", "withdrawn", "offline"):
         items = data.get(section, [])
-        print(f"== {section} reports ({len(items)})")
+        if section == "withdrawn" and not items:
+            continue
+        print(f"== {section} reports ({len(items)})" if section != "withdrawn" else f"== withdrawals ({len(items)})")
         for r in items:
             if args.eoi and r["eoi_id"] != args.eoi:
                 continue

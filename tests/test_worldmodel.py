@@ -345,3 +345,21 @@ def test_the_report_file_lists_withdrawals_beside_the_reports_made() -> None:
     doc = reports_document(wm.online, wm.offline_reports(), None, wm.withdrawn)
     assert [r["kind"] for r in doc["online"]] == ["online"] and [r["kind"] for r in doc["withdrawn"]] == ["withdrawn"]
     assert doc["withdrawn"][0]["evidence"]["withdraws"]["kind"] == "online"
+
+
+def test_explain_prints_the_withdrawals_between_the_online_and_offline_reports(tmp_path, capsys) -> None:
+    import json
+
+    from neusis.cli import main
+    from worldmodel.reports import reports_document
+    wm = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, withdraw_threshold=0.3))
+    for k in (1, 2):
+        wm.update(frame(k, obs(k, point(20, 20), RED, SUV, track=1)))
+    for k in range(3, 10):
+        wm.update(frame(k, obs(k, point(20, 20), BLACK, SEDAN, track=1)))
+    (tmp_path / "report.json").write_text(json.dumps(reports_document(wm.online, wm.offline_reports(), None,
+                                                                      wm.withdrawn), default=float))
+    assert main(["explain", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert text.index("== online reports (1)") < text.index("== withdrawals (1)") < text.index("== offline reports")
+    assert "withdrawn report for e1" in text and "withdraws the online report of t=1.0 s" in text
