@@ -287,9 +287,14 @@ class Description:
         """Slot -> attribute value for this description."""
         return dict(self._slots[1])
 
-    @property
+    @cached_property
     def formula_text(self) -> str:
         return sympy.sstr(self.formula)
+
+    @cached_property
+    def _true_pairs(self) -> tuple[tuple[str, str], ...]:
+        """Every (colour, type) the formula holds for, colours then types in vocabulary order."""
+        return tuple((c, t) for c in CAR_COLORS for t in CAR_TYPES if self.holds(c, t))
 
     @cached_property
     def _evaluate(self) -> Callable[..., bool]:
@@ -308,7 +313,7 @@ class Description:
         missing from a distribution get probability 0, and each distribution is renormalised."""
         pc = _distribution(colors, CAR_COLORS, "colour")
         pt = _distribution(types, CAR_TYPES, "type")
-        total = sum(pc[c] * pt[t] for c in CAR_COLORS for t in CAR_TYPES if pc[c] and pt[t] and self.holds(c, t))
+        total = sum(pc[c] * pt[t] for c, t in self._true_pairs if pc[c] and pt[t])  # the same terms, same order
         return float(min(1.0, max(0.0, total)))  # rounding can put a sure match a hair above 1
 
 
