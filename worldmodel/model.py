@@ -47,7 +47,8 @@ class WorldModelConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     mode: Mode = "bayesian"
-    report_threshold: float = Field(0.7, gt=0, le=1, description="P(match) that makes an online report")
+    report_threshold: float = Field(0.9, gt=0, le=1, description="P(match) that makes an online report (chosen "
+                                    "by benchmarks/report_sweep.py on training seeds)")
     min_observations: int = Field(2, ge=1, description="observations an object needs before it is reported "
                                                       "(accumulating modes)")
     update_margin: float = Field(0.05, ge=0, description="a new candidate must beat the reported one by this")
