@@ -611,8 +611,8 @@ def test_a_worker_that_hangs_up_is_a_crash_that_says_how_it_ended(sandbox: Sandb
     t0 = time.monotonic()
     dead, good = sandbox.run_frame(frame, [("hangs_up", query), ("good", query)])
     assert dead.error is not None and (dead.error.kind, dead.error.type) == ("crash", "WorkerDied"), dead.error
-    assert "exited with status 1" in dead.error.message
-    assert time.monotonic() - t0 < BUDGET_MS / 1000 + HARD_S + 6.0
+    assert "exited with status 1" in dead.error.message  # a crash, not a timeout: the kind says so, not the clock
+    assert time.monotonic() - t0 < KILL_WITHIN_S  # and the parent did not hang (a restart takes 2-10 s when loaded)
     assert sandbox.restarts == restarts + 1 and "exited with status 1" in sandbox.restart_reasons[-1]
     _assert_good(good)
 
