@@ -10,14 +10,10 @@ only the `track/ocsort` options changed: `ego_motion` false ("off", the image-sp
 before) or true ("on"), and the first --min-hits value; each further --min-hits value adds an "on"
 variant with that `min_hits`. The GRiD observations are the realistic input of the world model.
 
-Each observation is matched to a true car by 3D position (`neusis.perception_eval.match`, nearest
-first, one observation per car per frame, within --radius m of the car's box centre; truths from
-`perception_eval.car_truths`). Figures, pooled over the scenarios:
-  id share       observations that carry a track id / all observations (and of those matched to a car)
-  ID switches    over every true car's observations in frame order, the consecutive pairs that both
-                 carry a track id: the share whose ids differ
-  fragmentation  distinct track ids per true car, over the cars with at least one id'd observation
-  false merges   track ids given to observations of two or more true cars / distinct track ids
+Each observation is matched to a true car within --radius m (truths from
+`perception_eval.car_truths`) and the figures, pooled over the scenarios, are those of
+`mission.track_scoring` (id share, ID switches, fragmentation, false merges); the loop's
+`metrics.json` has the same figures of every mission under "tracking".
 """
 
 from __future__ import annotations
@@ -25,13 +21,13 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from mission import GeneratorRequest, generate_scenario
 from neusis.agent import make_environment
 from neusis.arguments import parse_conditions, parse_seeds
-from neusis.perception_eval import VisibleCar, car_truths, match
+from mission.track_scoring import TRACK_MATCH_RADIUS_M, TrackCounts, TrackTally
+from neusis.perception_eval import VisibleCar, car_truths
 from neusis.run_config import PRESETS, RunConfig
 from neusis.worldmodel_eval import Stream, record
 from tools.toolkit import ToolConfig
@@ -43,33 +39,24 @@ BASE = "neusis"
 class Counts:
     """Tracking figures of one variant, summable over scenarios."""
 
-    obs: int = 0
-    with_id: int = 0
-    matched: int = 0
-    matched_with_id: int = 0
-    pairs: int = 0
-    switches: int = 0
-    cars_with_id: int = 0
-    ids_over_cars: int = 0      # sum over cars of their distinct ids
-    ids: int = 0                # distinct track ids on matched observations
-    merged_ids: int = 0         # of those, ids on two or more true cars
+    tracks: TrackCounts = field(default_factory=TrackCounts)
     frames: int = 0
     seconds: float = 0.0
 
     def add(self, o: "Counts") -> None:
-        for k in ("obs", "with_id", "matched", "matched_with_id", "pairs", "switches", "cars_with_id",
-                  "ids_over_cars", "ids", "merged_ids", "frames"):
-            setattr(self, k, getattr(self, k) + getattr(o, k))
+        self.tracks.add(o.tracks)
+        self.frames += o.frames
         self.seconds += o.seconds
 
     def row(self) -> list[str]:
         def pct(a: int, b: int) -> str:
             return f"{100 * a / b:5.1f} %" if b else "   -  "
-        frag = f"{self.ids_over_cars / self.cars_with_id:.2f}" if self.cars_with_id else "-"
-        return [pct(self.with_id, self.obs), pct(self.matched_with_id, self.matched),
-                f"{pct(self.switches, self.pairs)} ({self.switches}/{self.pairs})", frag,
-                f"{pct(self.merged_ids, self.ids)} ({self.merged_ids}/{self.ids})",
-                f"{self.obs}", f"{self.frames}", f"{self.seconds:.0f}"]
+        t = self.tracks
+        frag = f"{t.fragmentation:.2f}" if t.fragmentation is not None else "-"
+        return [pct(t.with_id, t.obs), pct(t.matched_with_id, t.matched),
+                f"{pct(t.switches, t.pairs)} ({t.switches}/{t.pairs})", frag,
+                f"{pct(t.merged_ids, t.ids)} ({t.merged_ids}/{t.ids})",
+                f"{t.obs}", f"{self.frames}", f"{self.seconds:.0f}"]
 
 
 HEADER = ["variant", "id share", "id share (matched)", "ID switches", "fragmentation", "false merges",
@@ -78,31 +65,10 @@ HEADER = ["variant", "id share", "id share (matched)", "ID switches", "fragmenta
 
 def score(stream: Stream, truths: list[VisibleCar], radius_m: float) -> Counts:
     """The figures of one recorded stream against the scenario's true cars."""
-    c = Counts(frames=len(stream.frames), seconds=stream.seconds)
-    seq: dict[int, list[int | None]] = defaultdict(list)   # car seg id -> its observations' track ids
-    cars_of: dict[int, set[int]] = defaultdict(set)       # track id -> true cars it was given to
+    tally = TrackTally([t.truth.centre for t in truths], radius_m)
     for fo in stream.frames:
-        obs = fo.observations
-        hit = match([o.point.xyz for o in obs], truths, radius_m)
-        c.obs += len(obs)
-        c.with_id += sum(o.track_id is not None for o in obs)
-        for i, j in hit.items():
-            car, tid = truths[j].truth.seg_id, obs[i].track_id
-            seq[car].append(tid)
-            c.matched += 1
-            if tid is not None:
-                c.matched_with_id += 1
-                cars_of[tid].add(car)
-    for ids in seq.values():
-        known = [t for t in ids if t is not None]
-        c.pairs += sum(1 for a, b in zip(ids, ids[1:]) if a is not None and b is not None)
-        c.switches += sum(1 for a, b in zip(ids, ids[1:]) if a is not None and b is not None and a != b)
-        if known:
-            c.cars_with_id += 1
-            c.ids_over_cars += len(set(known))
-    c.ids = len(cars_of)
-    c.merged_ids = sum(len(v) >= 2 for v in cars_of.values())
-    return c
+        tally.add([o.point.xyz for o in fo.observations], [o.track_id for o in fo.observations])
+    return Counts(tally.counts(), frames=len(stream.frames), seconds=stream.seconds)
 
 
 def variant_config(ego_motion: bool, min_hits: int) -> RunConfig:
@@ -140,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=40, help="frames per flight, from its start")
     ap.add_argument("--min-hits", type=int, nargs="+", default=[3],
                     help="min_hits of off and on; further values add 'on' variants")
-    ap.add_argument("--radius", type=float, default=3.0, help="observation-to-car match radius (m)")
+    ap.add_argument("--radius", type=float, default=TRACK_MATCH_RADIUS_M, help="observation-to-car match radius (m)")
     ap.add_argument("--out", help="also write the tables (markdown) to this file")
     args = ap.parse_args(argv)
 

@@ -44,6 +44,7 @@ from mission.camera import project
 from mission.frame import CameraPose, Frame
 from mission.schema import Scenario
 from mission.layout import CarSpec
+from mission.track_scoring import nearest_first
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
 from sim import BuiltinSimulator, GroundTruth, SimConfig
 from tools.foundation import CheckpointError, ProbeError
@@ -149,23 +150,7 @@ def visible_cars(frame: Frame, truths: dict[int, _CarTruth]) -> list[VisibleCar]
 def match(points: Sequence[np.ndarray | None], cars: Sequence[VisibleCar],
           radius_m: float = MATCH_RADIUS_M) -> dict[int, int]:
     """Greedy nearest-first matching of detection points to car centres within radius: det index -> car index."""
-    pairs = []
-    for i, p in enumerate(points):
-        if p is None:
-            continue
-        for j, c in enumerate(cars):
-            d = float(np.linalg.norm(p - c.truth.centre))
-            if d <= radius_m:
-                pairs.append((d, i, j))
-    pairs.sort()
-    out: dict[int, int] = {}
-    taken: set[int] = set()
-    for _, i, j in pairs:
-        if i in out or j in taken:
-            continue
-        out[i] = j
-        taken.add(j)
-    return out
+    return nearest_first(points, [c.truth.centre for c in cars], radius_m)
 
 
 # ----------------------------------------------------------------------------------------------- the chain

@@ -78,6 +78,9 @@ def test_a_run_leaves_every_file(run_dir) -> None:
     assert metrics["koz_violations"] == 0 and metrics["path_length_m"] > 30
     assert set(metrics["component_share"]) == {"render", "tools", "sandbox", "world_model", "planning"}
     assert abs(sum(metrics["component_share"].values()) - 1) < 0.01
+    tracking = metrics["tracking"]  # every observation of every frame was scored against the true cars
+    assert tracking["obs"] == sum(e["observations"] for e in events if e["event"] == "frame") > 0
+    assert 0 < tracking["matched"] <= tracking["obs"] and tracking["with_id"] <= tracking["obs"]
 
 
 def test_stopping_a_run_still_leaves_final_files(tmp_path: Path) -> None:

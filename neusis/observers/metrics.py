@@ -1,4 +1,5 @@
-"""`metrics.json`: success, precision/recall/F1 online and offline, search times, path, KOZ violations, timing."""
+"""`metrics.json`: success, precision/recall/F1 online and offline, search times, path, KOZ violations, timing,
+and what the track ids of GRiD's observations did against the true cars (`mission.track_scoring`)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from typing import Any
 from mission import atomic_write_text
 from mission.schema import Scenario
 from mission.scoring import score_reports
+from mission.track_scoring import TrackTally
 from mission.world import ResolvedWorld, resolve_world
 from snac.bound import oracle_search_times
 
@@ -34,6 +36,7 @@ class MetricsObserver(LoopObserver):
         self.metrics: dict[str, Any] | None = None
         self.world: ResolvedWorld | None = None
         """The scenario's world, resolved at the start (so that the end, perhaps after a signal, is quick)."""
+        self.tracks: TrackTally | None = None
 
     def _add(self, seconds: dict[str, float] | Any) -> None:
         for k, v in seconds.items():
@@ -41,6 +44,7 @@ class MetricsObserver(LoopObserver):
 
     def on_start(self, start: RunStart) -> None:
         self.world = resolve_world(start.scenario)
+        self.tracks = TrackTally([c.centre for c in self.world.cars])
         self._add(start.seconds)
         self.path_xy.append((start.pose.x, start.pose.y))
 
@@ -52,21 +56,26 @@ class MetricsObserver(LoopObserver):
         self.koz_entries += [{"koz": ev.koz_id, "t": ev.t, "x": ev.x, "y": ev.y}
                              for ev in tick.step.koz_events if ev.entered]
         self.collisions += len(tick.step.collisions)
+        if self.tracks is not None:
+            obs = tick.observations.observations
+            self.tracks.add([o.point.xyz for o in obs], [o.track_id for o in obs])
 
     def on_plan(self, planned: Planned) -> None:
         self._add({"planning": planned.seconds})
 
     def on_end(self, end: RunEnd) -> None:
         self.metrics = mission_metrics(end.scenario, self.config_name, end, self.path_m, self.koz_entries,
-                                       self.collisions, self.seconds, time.perf_counter() - self.wall0, self.world)
+                                       self.collisions, self.seconds, time.perf_counter() - self.wall0, self.world,
+                                       self.tracks.counts().document() if self.tracks is not None else None)
         atomic_write_text(self.path, json.dumps(self.metrics, indent=2) + "\n")
 
 
 def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: float, koz: list[dict[str, Any]],
                     collisions: int, seconds: dict[str, float], wall_s: float,
-                    world: ResolvedWorld | None = None) -> dict[str, Any]:
+                    world: ResolvedWorld | None = None, tracking: dict[str, Any] | None = None) -> dict[str, Any]:
     """The metrics document of a run (scored against the scenario's truth when it has one for every EOI);
-    `world` is the scenario's resolved world when the caller has it."""
+    `world` is the scenario's resolved world when the caller has it, `tracking` the track-id figures
+    (`mission.track_scoring.TrackCounts.document`) when it followed the flight."""
     n = len(scenario.mission.eois)
     total = sum(seconds.values())
     base = {"format": METRICS_FORMAT, "status": end.status, "error": end.error, "config": config_name,
@@ -76,7 +85,8 @@ def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: f
             "collisions": collisions, "wall_s": round(wall_s, 2),
             "frames_per_s": round(end.frames / end.loop_s, 2) if end.loop_s > 0 else 0.0,
             "component_s": {k: round(v, 2) for k, v in seconds.items()},
-            "component_share": {k: round(v / total, 3) if total else 0.0 for k, v in seconds.items()}}
+            "component_share": {k: round(v / total, 3) if total else 0.0 for k, v in seconds.items()},
+            "tracking": tracking}
     if any(e.id not in scenario.truth for e in scenario.mission.eois):
         return {**base, "scored": False, "success_rate": None, "online": None, "offline": None,
                 "search_time_s": [None] * max(4, n), "found": None}
