@@ -22,9 +22,9 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from mission import TRAINING_SEEDS
-from mission.scoring import score_reports
+from mission.scoring import f1_score
 from neusis.arguments import parse_seeds
-from neusis.worldmodel_eval import Stream, record, replay
+from neusis.worldmodel_eval import Stream, evaluate, record
 from worldmodel import WorldModelConfig
 
 CONDITIONS = (("clear", "day"), ("fog", "day"), ("snow", "day"), ("rain", "day"), ("clear", "dusk"),
@@ -47,23 +47,16 @@ def streams(seeds: list[int], frames: int, folder: Path) -> list[Path]:
 
 
 def score(args: tuple[list[Path], float, int, float]) -> dict[str, float]:
-    """Pooled online F1 and success of one (report, min observations, withdraw) combination."""
+    """Pooled online F1 and success of one (report, min observations, withdraw) combination
+    (`neusis.worldmodel_eval.evaluate`'s counts of the Bayesian mode)."""
     paths, report, min_obs, withdraw = args
     cfg = WorldModelConfig(report_threshold=report, min_observations=min_obs, withdraw_threshold=withdraw)
-    eois = reports = correct = found = back = 0
-    for path in paths:
-        s = Stream.load(path)
-        wm, online, _ = replay(s, cfg)
-        on = score_reports(s.scenario, [r.to_eoi_report() for r in online])
-        eois += on.n_eois
-        reports += on.n_reports
-        correct += on.n_correct_reports
-        found += sum(on.found.values())
-        back += len(wm.withdrawn)
-    p = correct / reports if reports else 0.0
-    r = found / eois if eois else 0.0
-    return {"report": report, "min_obs": min_obs, "withdraw": withdraw, "f1": 2 * p * r / (p + r) if p + r else 0.0,
-            "success": r, "precision": p, "reports": reports, "withdrawn": back}
+    c = evaluate([Stream.load(p) for p in paths], ("bayesian",), cfg)["pooled"]["bayesian"]["all"]
+    return {"report": report, "min_obs": min_obs, "withdraw": withdraw,
+            "f1": f1_score(c["on_correct"], c["on_reports"], c["found"], c["eois"]),
+            "success": c["found"] / c["eois"] if c["eois"] else 0.0,
+            "precision": c["on_correct"] / c["on_reports"] if c["on_reports"] else 0.0,
+            "reports": c["on_reports"], "withdrawn": c["withdrawn"]}
 
 
 def main() -> None:

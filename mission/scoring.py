@@ -24,6 +24,14 @@ class EOIReport:
     t: float
 
 
+def f1_score(correct: int, reports: int, found: int, eois: int) -> float:
+    """F1 of precision (correct / reports) and recall (EOIs found / EOIs), 0 where both are 0; also of
+    counts pooled over missions."""
+    p = correct / reports if reports else 0.0
+    r = found / eois if eois else 0.0
+    return 2 * p * r / (p + r) if p + r > 0 else 0.0
+
+
 @dataclass(frozen=True)
 class Score:
     """Metrics of one set of reports (online: all of them; offline: the final one per EOI)."""
@@ -48,8 +56,7 @@ class Score:
 
     @property
     def f1(self) -> float:
-        p, r = self.precision, self.recall
-        return 2 * p * r / (p + r) if p + r > 0 else 0.0
+        return f1_score(self.n_correct_reports, self.n_reports, sum(self.found.values()), self.n_eois)
 
     def search_times(self) -> list[float]:
         """Times of the 1st, 2nd, ... EOI found (sorted), as in the paper's search-time columns."""

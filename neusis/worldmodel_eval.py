@@ -29,7 +29,7 @@ from grid import FrameObservations
 from mission import EVALUATION_SEEDS, GeneratorRequest, atomic_write_text, generate_scenario
 from mission.io import atomic_write
 from mission.schema import Scenario
-from mission.scoring import score_reports
+from mission.scoring import f1_score, score_reports
 from sim import CameraViews
 from worldmodel import CoverageMap, Report, WorldKnowledge, WorldModel, WorldModelConfig
 from worldmodel.calibration import Confusion, attribute_models
@@ -130,13 +130,13 @@ def evaluate(streams: Sequence[Stream], modes: Sequence[str] = MODES, base: Worl
     for mode in modes:
         cfg = base.model_copy(update={"mode": mode})
         for s in streams:
-            _, online, offline = replay(s, cfg)
+            wm, online, offline = replay(s, cfg)
             on = score_reports(s.scenario, [r.to_eoi_report() for r in online])
             off = score_reports(s.scenario, [r.to_eoi_report() for r in offline])
             for key in ("all", s.condition):
                 c = pooled.setdefault(mode, {}).setdefault(key, {"eois": 0, "on_reports": 0, "on_correct": 0,
                                                                  "found": 0, "off_reports": 0, "off_correct": 0,
-                                                                 "off_found": 0, "runs": 0})
+                                                                 "off_found": 0, "withdrawn": 0, "runs": 0})
                 c["eois"] += on.n_eois
                 c["on_reports"] += on.n_reports
                 c["on_correct"] += on.n_correct_reports
@@ -144,6 +144,7 @@ def evaluate(streams: Sequence[Stream], modes: Sequence[str] = MODES, base: Worl
                 c["off_reports"] += off.n_reports
                 c["off_correct"] += off.n_correct_reports
                 c["off_found"] += sum(off.found.values())
+                c["withdrawn"] += len(wm.withdrawn)
                 c["runs"] += 1
             if out is not None:
                 name = f"{s.scenario.world.seed}-{s.condition.replace('/', '-')}-{mode}.json"
@@ -153,20 +154,14 @@ def evaluate(streams: Sequence[Stream], modes: Sequence[str] = MODES, base: Worl
             "streams": len(streams)}
 
 
-def _f1(correct: int, reports: int, found: int, eois: int) -> float:
-    p = correct / reports if reports else 0.0
-    r = found / eois if eois else 0.0
-    return 2 * p * r / (p + r) if p + r else 0.0
-
-
 def format_table(res: dict[str, Any]) -> str:
     """Table III: online F1, offline F1, success rate per mode (pooled over all streams), then by condition."""
     lines = ["World model component        F1 online  F1 offline  Success   (reports online/offline)",
              "---------------------------  ---------  ----------  -------"]
     for mode in res["modes"]:
         c = res["pooled"][mode]["all"]
-        lines.append(f"{LABELS[mode]:27}  {100 * _f1(c['on_correct'], c['on_reports'], c['found'], c['eois']):9.2f}  "
-                     f"{100 * _f1(c['off_correct'], c['off_reports'], c['off_found'], c['eois']):10.2f}  "
+        lines.append(f"{LABELS[mode]:27}  {100 * f1_score(c['on_correct'], c['on_reports'], c['found'], c['eois']):9.2f}  "
+                     f"{100 * f1_score(c['off_correct'], c['off_reports'], c['off_found'], c['eois']):10.2f}  "
                      f"{100 * c['found'] / max(c['eois'], 1):7.2f}   ({c['on_reports']}/{c['off_reports']})")
     lines.append("")
     lines.append("by condition (F1 online / F1 offline / success, %)")
@@ -176,8 +171,8 @@ def format_table(res: dict[str, Any]) -> str:
         row = cond.ljust(12)
         for m in res["modes"]:
             c = res["pooled"][m][cond]
-            row += (f"{100 * _f1(c['on_correct'], c['on_reports'], c['found'], c['eois']):8.1f} /"
-                    f"{100 * _f1(c['off_correct'], c['off_reports'], c['off_found'], c['eois']):6.1f} /"
+            row += (f"{100 * f1_score(c['on_correct'], c['on_reports'], c['found'], c['eois']):8.1f} /"
+                    f"{100 * f1_score(c['off_correct'], c['off_reports'], c['off_found'], c['eois']):6.1f} /"
                     f"{100 * c['found'] / max(c['eois'], 1):6.1f}").rjust(26)
         lines.append(row)
     lines.append(f"({res['streams']} recorded flights; success = EOIs with a correct online report; F1 from "
