@@ -15,7 +15,7 @@ LLMKind = Literal["offline", "mock", "openai", "local", "replay"]
 
 class LLMSettings(BaseModel):
     """Which LLM writes programs. `offline`: none, the synthesizer does; `mock`: an offline stand-in that
-    answers like a competent LLM (with the synthesizer's program), for offline runs of the LLM path."""
+    replays a bundled transcript of model-like replies (`reasoner.mock_client`), for offline runs of the LLM path."""
 
     model_config = ConfigDict(extra="forbid")
 

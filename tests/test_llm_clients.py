@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 from reasoner.llm import Completion, LLMClient, LLMError, LLMRequest, Message
-from reasoner.local_client import LocalLM, LocalLMConfig
+from reasoner.local_client import LocalLM, LocalLMConfig, plain_prompt
 from reasoner.openai_client import MAX_RETRY_AFTER_S, OpenAIClient, OpenAIConfig
 from reasoner.replay_client import RecordingLLM, ReplayLLM, messages_key
 from reasoner.scripted_client import ScriptedLLM
@@ -504,6 +504,26 @@ def test_local_lm_generates_new_text(tiny_checkpoint: Path) -> None:
     assert llm.complete(REQUEST).text == result.text  # greedy decoding is deterministic
 
 
+TEMPLATE = (
+    "{% for m in messages %}<{{ m['role'] }}>{{ m['content'] }}\n{% endfor %}"
+    "{% if add_generation_prompt %}<assistant>{% endif %}"
+)
+
+
+def _greedy(path: Path, prompt: str, max_new_tokens: int) -> str:
+    """What the checkpoint at `path` generates greedily after `prompt` (tokenized without special tokens)."""
+    import torch
+    import transformers
+
+    tokenizer = transformers.AutoTokenizer.from_pretrained(str(path), local_files_only=True)
+    model = transformers.AutoModelForCausalLM.from_pretrained(str(path), local_files_only=True).eval()
+    ids = tokenizer(prompt, return_tensors="pt", add_special_tokens=False)
+    with torch.no_grad():
+        out = model.generate(**ids, max_new_tokens=max_new_tokens, do_sample=False,
+                             pad_token_id=tokenizer.pad_token_id)
+    return tokenizer.decode(out[0, ids["input_ids"].shape[1]:], skip_special_tokens=True)
+
+
 def test_local_lm_uses_a_chat_template(tiny_checkpoint: Path, tmp_path: Path) -> None:
     import shutil
 
@@ -512,21 +532,40 @@ def test_local_lm_uses_a_chat_template(tiny_checkpoint: Path, tmp_path: Path) ->
     path = tmp_path / "templated"
     shutil.copytree(tiny_checkpoint, path)
     tokenizer = transformers.AutoTokenizer.from_pretrained(str(path), local_files_only=True)
-    tokenizer.chat_template = (
-        "{% for m in messages %}<{{ m['role'] }}>{{ m['content'] }}\n{% endfor %}"
-        "{% if add_generation_prompt %}<assistant>{% endif %}"
-    )
+    tokenizer.chat_template = TEMPLATE
     tokenizer.save_pretrained(path)
-    result = LocalLM(LocalLMConfig(path=str(path), max_new_tokens=4)).complete(REQUEST)
-    assert isinstance(result.text, str) and result.usage.completion_tokens <= 4
+    chat = [{"role": m.role, "content": m.content} for m in MESSAGES]
+    templated = tokenizer.apply_chat_template(chat, add_generation_prompt=True, tokenize=False)
+    assert templated == "<system>You write programs.\n<user>Find the red car.\n<assistant>"
+    expected, without = _greedy(path, templated, 6), _greedy(path, plain_prompt(MESSAGES), 6)
+    assert expected.strip() and expected != without  # so the reply tells which prompt the model was given
+    templated_tokens = len(tokenizer(templated, add_special_tokens=False)["input_ids"])
+    assert templated_tokens != len(tokenizer(plain_prompt(MESSAGES))["input_ids"])  # and so does the count
+
+    result = LocalLM(LocalLMConfig(path=str(path), max_new_tokens=6)).complete(REQUEST)
+    assert result.text == expected  # the reply of the model to the template's rendering of the messages
+    assert result.usage.prompt_tokens == templated_tokens and 0 < result.usage.completion_tokens <= 6
 
 
 def test_local_lm_sampling(tiny_checkpoint: Path) -> None:
     import torch
 
-    torch.manual_seed(0)
-    result = LocalLM(LocalLMConfig(path=str(tiny_checkpoint), max_new_tokens=4, temperature=0.8)).complete(REQUEST)
-    assert isinstance(result.text, str)
+    sampler = LocalLM(LocalLMConfig(path=str(tiny_checkpoint), max_new_tokens=6, temperature=0.8))
+
+    def sample(seed: int) -> str:
+        """The sampled reply under `seed` ("" when the model sampled the end of text at once)."""
+        torch.manual_seed(seed)
+        try:
+            return sampler.complete(REQUEST).text
+        except LLMError as exc:
+            assert exc.kind == "bad_response" and "generated no text" in str(exc)
+            return ""
+
+    greedy = LocalLM(LocalLMConfig(path=str(tiny_checkpoint), max_new_tokens=6)).complete(REQUEST).text
+    sampled = [sample(seed) for seed in range(6)]
+    assert len(set(sampled)) > 1, f"temperature > 0 samples: other seeds give other replies, got {sampled}"
+    assert any(text and text != greedy for text in sampled), f"no sample differs from the greedy {greedy!r}"
+    assert [sample(seed) for seed in range(6)] == sampled  # the same seeds give the same samples
 
 
 def test_local_lm_missing_path_is_a_config_error(tmp_path: Path) -> None:

@@ -157,7 +157,7 @@ def test_cache_key_changes_with_prompt_api_and_model(sandbox: Sandbox, tmp_path:
     assert Reasoner(extended, ScriptedLLM([], model_id="m1")).key_for(d) != k
 
 
-# ------------------------------------------------------------------- a real server on loopback
+# ------------------------------------------------- an OpenAI-compatible chat server on loopback
 
 class _Server:
     def __init__(self) -> None:
@@ -215,14 +215,14 @@ def client(url: str, **kw) -> OpenAIClient:
                         sleep=lambda s: None)
 
 
-def test_real_server_writes_the_program(server: _Server, sandbox: Sandbox) -> None:
+def test_loopback_openai_server_writes_the_program(server: _Server, sandbox: Sandbox) -> None:
     server.replies = [(200, fenced(GOOD))]
     rec = reasoner(sandbox, client(server.url)).program_for("a red SUV")
     assert rec.source == "llm" and rec.attempts[0].prompt_tokens == 10
     assert server.requests[0]["model"] == "coder" and "a red SUV" in server.requests[0]["messages"][1]["content"]
 
 
-def test_real_server_code_failing_validation_gets_feedback(server: _Server, sandbox: Sandbox) -> None:
+def test_loopback_openai_server_code_failing_validation_gets_feedback(server: _Server, sandbox: Sandbox) -> None:
     server.replies = [(200, fenced("def find_eoi(frame, query):\n    return open('/etc/passwd')\n")), (200, fenced(GOOD))]
     rec = reasoner(sandbox, client(server.url)).program_for("a red SUV")
     assert rec.source == "llm" and len(rec.attempts) == 2
@@ -235,14 +235,14 @@ def test_real_server_code_failing_validation_gets_feedback(server: _Server, sand
     ([(401, "bad key")], "http"),
     ([(200, "no code here, sorry")] * 3, "syntax"),
 ])
-def test_real_server_misbehaving_falls_back(server: _Server, sandbox: Sandbox, replies, expect) -> None:
+def test_loopback_openai_server_misbehaving_falls_back(server: _Server, sandbox: Sandbox, replies, expect) -> None:
     server.replies = list(replies)
     rec = reasoner(sandbox, client(server.url)).program_for("a red SUV")
     assert rec.source == "synthesizer-fallback"
     assert expect in rec.attempts[0].error
 
 
-def test_real_server_slow_times_out_and_falls_back(server: _Server, sandbox: Sandbox) -> None:
+def test_loopback_openai_server_slow_times_out_and_falls_back(server: _Server, sandbox: Sandbox) -> None:
     server.replies = [("sleep", 1.0), ("sleep", 1.0)]
     rec = reasoner(sandbox, client(server.url, timeout_s=0.2, max_retries=1)).program_for("a red SUV")
     assert rec.source == "synthesizer-fallback" and "llm timeout" in rec.attempts[0].error
@@ -316,7 +316,8 @@ def test_cli_reason_then_cache_hit_then_export_edit_import(tmp_path: Path, capsy
     args = ["--cache-dir", str(tmp_path / "c")]
     assert main(["reason", "a red SUV", "--llm", "mock", *args]) == 0
     first = capsys.readouterr().out
-    assert "written by llm (mock)" in first and "def find_eoi(frame, query):" in first
+    assert "written by llm (mock:" in first and "def find_eoi(frame, query):" in first
+    assert "attempt 1 [llm mock:" in first and "unknown name 'hasattr'" in first and "attempt 2" in first
     assert main(["reason", "a blue sedan", "--llm", "mock", "--no-trial", *args]) == 0
     assert "from the cache" in capsys.readouterr().out
     assert main(["cache", *args, "list"]) == 0
@@ -325,7 +326,7 @@ def test_cli_reason_then_cache_hit_then_export_edit_import(tmp_path: Path, capsy
     assert main(["cache", *args, "export", str(tmp_path / "x")]) == 0
     [path] = list((tmp_path / "x").glob("*.py"))
     text = path.read_text()
-    path.write_text(text.replace("candidates = []", "candidates = []  # edited by hand"))
+    path.write_text(text.replace("\n    return ", "\n    # edited by hand\n    return ", 1))
     bad = tmp_path / "x" / "bad.py"
     bad.write_text(text.splitlines()[0] + "\nimport os\n")
     assert main(["cache", *args, "import", str(tmp_path / "x")]) == 1
@@ -355,8 +356,9 @@ def test_mock_llm_answers_from_the_requests_description_not_the_prompt(tmp_path:
     user.write_text(user.read_text().replace("Write the program for this description:", "The description is"))
     mock = make_client(LLMSettings(kind="mock"), TOOLS)
     rec = reasoner(sandbox, mock, prompts=PromptSet.load(tmp_path / "p")).program_for("a red SUV")
-    assert rec.source == "llm" and rec.model == "mock" and len(rec.attempts) == 1
-    assert rec.program.code == synthesize(rec.description, TOOLS).code
+    assert rec.source == "llm" and rec.model == mock.model_id and rec.model.startswith("mock:")
+    assert len(rec.attempts) == 2 and rec.attempts[0].error and rec.attempts[1].error is None  # retried after feedback
+    assert rec.program.code != synthesize(rec.description, TOOLS).code  # a model's program, not the synthesizer's
     with pytest.raises(LLMError, match="no EOI description"):
         mock.complete(LLMRequest([Message("user", 'Write the program for this description: "a red car"')]))
 
