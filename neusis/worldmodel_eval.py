@@ -33,7 +33,7 @@ from mission.scoring import f1_score, score_reports
 from sim import CameraViews
 from worldmodel import CoverageMap, Report, WorldKnowledge, WorldModel, WorldModelConfig
 from worldmodel.calibration import Confusion, attribute_models
-from worldmodel.reports import reports_document as reports_json
+from worldmodel.reports import reports_document
 
 from .agent import make_environment, make_grid, parse_descriptions, tool_resources
 from .arguments import DEFAULT_CONDITIONS, parse_conditions, parse_seeds
@@ -148,8 +148,8 @@ def evaluate(streams: Sequence[Stream], modes: Sequence[str] = MODES, base: Worl
                 c["runs"] += 1
             if out is not None:
                 name = f"{s.scenario.world.seed}-{s.condition.replace('/', '-')}-{mode}.json"
-                atomic_write_text(out / "reports" / name, json.dumps(reports_json(online, offline, {
-                    "seed": s.scenario.world.seed, "condition": s.condition, "mode": mode}), indent=1) + "\n")
+                atomic_write_text(out / "reports" / name, json.dumps(reports_document(online, offline, {
+                    "seed": s.scenario.world.seed, "condition": s.condition, "mode": mode}, wm.withdrawn), indent=1) + "\n")
     return {"pooled": pooled, "modes": list(modes), "conditions": sorted({s.condition for s in streams}),
             "streams": len(streams)}
 
