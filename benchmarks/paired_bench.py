@@ -1,0 +1,128 @@
+"""A bench's configurations against one reference, paired on the same scenarios, pooled and by condition.
+
+    .venv/bin/python benchmarks/paired_bench.py BENCH_DIR [--reference neusis] [--out FILE]
+
+Reads every finished run under BENCH_DIR/runs/CONFIG/SCENARIO/metrics.json (what `neusis bench` writes)
+and prints, for all scenarios and separately for the clear-day ones and the rest (adverse):
+  - per configuration: runs, success, F1 offline, F1 online (mean and 95 % interval over runs), online
+    reports withdrawn (of them correct), the share of missions that ran to the time limit, the mean
+    mission time, and the tracking figures pooled over the runs' `tracking` counts (id share, ID
+    switches; `mission.track_scoring`);
+  - the reference minus each other configuration, paired per scenario (mean and 95 % interval of the
+    differences, `neusis.bench_stats.mean_ci`), with the scenarios it won, tied and lost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from mission.track_scoring import TrackCounts
+from neusis.bench_stats import mean_ci
+
+Run = dict[str, Any]
+METRICS: tuple[tuple[str, Callable[[Run], float]], ...] = (
+    ("success", lambda r: 100 * r["success_rate"]),
+    ("F1 offline", lambda r: 100 * r["offline"]["f1"]),
+    ("F1 online", lambda r: 100 * r["online"]["f1"]),
+)
+
+
+def load(bench: Path) -> dict[str, dict[str, Run]]:
+    """config -> scenario -> metrics of every scored run."""
+    out: dict[str, dict[str, Run]] = {}
+    for path in sorted(bench.glob("runs/*/*/metrics.json")):
+        m = json.loads(path.read_text())
+        if m.get("scored") and m.get("status") in ("time_limit", "all_reported"):
+            out.setdefault(path.parent.parent.name, {})[path.parent.name] = m
+    return out
+
+
+def _ci(values: Sequence[float], signed: bool = False) -> str:
+    m, h, n = mean_ci(list(values))
+    if n == 0:
+        return "-"
+    return (f"{m:+.1f}" if signed else f"{m:.1f}") + ("" if math.isnan(h) else f" ± {h:.1f}")
+
+
+def _pct(a: float | None) -> str:
+    return "-" if a is None else f"{100 * a:.1f} %"
+
+
+def section(title: str, runs: dict[str, dict[str, Run]], scenarios: set[str], reference: str,
+            configs: Sequence[str]) -> list[str]:
+    """The two tables of one subset of scenarios."""
+    lines = [f"### {title} ({len(scenarios)} scenarios)", "",
+             "| config | runs | " + " | ".join(n for n, _ in METRICS) + " | withdrawn (correct) | to time limit "
+             "| mission s | track-id share | ID switches |", "|---|---|" + "---|" * (len(METRICS) + 5)]
+    for c in configs:
+        rs = [runs[c][s] for s in sorted(scenarios) if s in runs.get(c, {})]
+        if not rs:
+            continue
+        tracks = TrackCounts()
+        for r in rs:
+            if r.get("tracking"):
+                tracks.add(TrackCounts(**{k: r["tracking"][k] for k in TrackCounts.__dataclass_fields__}))
+        tracked = sum(1 for r in rs if r.get("tracking"))
+        wd = sum(r["online"].get("withdrawn", 0) for r in rs)
+        wdc = sum(r["online"].get("withdrawn_correct", 0) for r in rs)
+        limit = sum(r["status"] == "time_limit" for r in rs)
+        t_cells = ([_pct(tracks.id_share), f"{_pct(tracks.switch_rate)} ({tracks.switches}/{tracks.pairs})"]
+                   if tracked else ["-", "-"])
+        if tracked and tracked != len(rs):
+            t_cells[0] += f" (n={tracked})"
+        lines.append(f"| {c} | {len(rs)} | " + " | ".join(_ci([f(r) for r in rs]) for _, f in METRICS)
+                     + f" | {wd} ({wdc}) | {limit}/{len(rs)} | {_ci([r['mission_time_s'] for r in rs])} | "
+                     + " | ".join(t_cells) + " |")
+    lines += ["", f"Paired: {reference} minus each configuration on the scenarios both ran (mean ± 95 % interval; "
+              "won / tied / lost scenarios on that metric).", "",
+              "| minus | scenarios | " + " | ".join(n for n, _ in METRICS) + " |", "|---|---|" + "---|" * len(METRICS)]
+    for c in configs:
+        if c == reference:
+            continue
+        common = sorted(s for s in scenarios if s in runs.get(c, {}) and s in runs.get(reference, {}))
+        if not common:
+            continue
+        cells = []
+        for _, f in METRICS:
+            d = [f(runs[reference][s]) - f(runs[c][s]) for s in common]
+            won, lost = sum(x > 1e-9 for x in d), sum(x < -1e-9 for x in d)
+            cells.append(f"{_ci(d, signed=True)} ({won}/{len(d) - won - lost}/{lost})")
+        lines.append(f"| {c} | {len(common)} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("bench", type=Path)
+    ap.add_argument("--reference", default="neusis")
+    ap.add_argument("--out", type=Path)
+    args = ap.parse_args(argv)
+    runs = load(args.bench)
+    if args.reference not in runs:
+        raise SystemExit(f"paired_bench: no finished runs of {args.reference!r} under {args.bench}/runs")
+    configs = [args.reference] + sorted(c for c in runs if c != args.reference)
+    every = set().union(*(set(v) for v in runs.values()))
+
+    def condition(s: str) -> tuple[str, str]:
+        m = next(runs[c][s] for c in configs if s in runs[c])
+        return m["weather"], m["time_of_day"]
+
+    clear = {s for s in every if condition(s) == ("clear", "day")}
+    lines = [f"## {args.bench}: {', '.join(configs)}", ""]
+    lines += section("all", runs, every, args.reference, configs)
+    lines += section("clear day", runs, clear, args.reference, configs)
+    lines += section("adverse (fog, snow, rain, dusk, night)", runs, every - clear, args.reference, configs)
+    text = "\n".join(lines)
+    print(text)
+    if args.out:
+        args.out.write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
