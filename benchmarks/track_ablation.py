@@ -1,0 +1,89 @@
+"""Do GRiD's track ids change what the world model concludes? Recorded streams replayed with and without them.
+
+    .venv/bin/python benchmarks/track_ablation.py 'DIR/*.pkl' [--radius 3] [--out FILE]
+
+Each recorded stream (`neusis.worldmodel_eval.Stream`, e.g. from `benchmarks/calibration.py`) is replayed
+through the default Bayesian world model twice: as recorded, and with every observation's track id
+removed (association by the 3D gate alone). For each: the world objects with at least 2 observations
+per true car they lie within --radius m of (fragmentation of the model's objects), all objects, and the
+correct offline and online reports. Same observations, same points: only the track ids differ.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import glob
+import math
+from collections import Counter
+from pathlib import Path
+
+from mission.scoring import score_reports
+from mission.world import resolve_world
+from neusis.worldmodel_eval import Stream, replay
+from worldmodel import WorldModelConfig
+
+
+def without_track_ids(stream: Stream) -> Stream:
+    """The same stream with every observation's track id removed."""
+    frames = [dataclasses.replace(fo, observations=tuple(dataclasses.replace(o, track_id=None)
+                                                         for o in fo.observations)) for fo in stream.frames]
+    return dataclasses.replace(stream, frames=frames)
+
+
+def figures(stream: Stream, radius_m: float) -> Counter[str]:
+    """Objects per true car, objects, correct offline and online reports of one replay."""
+    world = resolve_world(stream.scenario)
+    wm, online, offline = replay(stream, WorldModelConfig())
+    per_car: Counter[int] = Counter()
+    for o in wm.objects.values():
+        if o.n < 2:
+            continue
+        i = min(range(len(world.cars)), key=lambda k: math.dist(o.position, world.cars[k].centre))
+        if math.dist(o.position, world.cars[i].centre) <= radius_m:
+            per_car[i] += 1
+    off = score_reports(stream.scenario, [r.to_eoi_report() for r in offline])
+    on = score_reports(stream.scenario, [r.to_eoi_report() for r in online])
+    return Counter({"cars": len(per_car), "car_objects": sum(per_car.values()), "objects": len(wm.objects),
+                    "eois": off.n_eois, "offline_correct": off.n_correct_reports, "offline_reports": off.n_reports,
+                    "online_found": sum(on.found.values()), "online_reports": on.n_reports,
+                    "online_correct": on.n_correct_reports})
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("streams", help="a glob of recorded stream files")
+    ap.add_argument("--radius", type=float, default=3.0)
+    ap.add_argument("--out", type=Path)
+    args = ap.parse_args(argv)
+    paths = sorted(glob.glob(args.streams))
+    if not paths:
+        raise SystemExit(f"track_ablation: no files match {args.streams!r}")
+    rows, pooled = [], {"track ids": Counter(), "no track ids": Counter()}
+    for p in paths:
+        s = Stream.load(Path(p))
+        for name, stream in (("track ids", s), ("no track ids", without_track_ids(s))):
+            f = figures(stream, args.radius)
+            pooled[name] += f
+            rows.append((Path(p).name, name, f))
+
+    def line(label: str, variant: str, f: Counter[str]) -> str:
+        frag = f["car_objects"] / f["cars"] if f["cars"] else float("nan")
+        return (f"| {label} | {variant} | {frag:.3f} ({f['car_objects']}/{f['cars']}) | {f['objects']} | "
+                f"{f['offline_correct']}/{f['offline_reports']} | {f['online_found']}/{f['eois']} | "
+                f"{f['online_correct']}/{f['online_reports']} |")
+
+    head = ["| stream | variant | objects per true car | objects | offline correct/reports | EOIs found online "
+            "| online correct/reports |", "|---|---|---|---|---|---|---|"]
+    text = "\n".join([f"{len(paths)} streams ({args.streams}), objects with >= 2 observations within "
+                      f"{args.radius:g} m of a true car:", "", *head,
+                      *(line("all", n, f) for n, f in pooled.items()), "", *head,
+                      *(line(a, b, f) for a, b, f in rows)])
+    print(text)
+    if args.out:
+        args.out.write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
