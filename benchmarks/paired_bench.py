@@ -21,7 +21,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from mission.io import load_scenario
+from mission.scoring import MATCH_RADIUS_M
 from mission.track_scoring import TrackCounts
+from mission.world import resolve_world
 from neusis.bench_stats import mean_ci
 
 Run = dict[str, Any]
@@ -32,12 +35,28 @@ METRICS: tuple[tuple[str, Callable[[Run], float]], ...] = (
 )
 
 
+def _offline(run_dir: Path) -> list[dict[str, Any]]:
+    """The run's offline reports: EOI, P(match), and whether it is correct (`mission.scoring.MATCH_RADIUS_M`)."""
+    report, scenario_file = run_dir / "report.json", run_dir / "scenario.json"
+    if not (report.is_file() and scenario_file.is_file()):
+        return []
+    scenario = load_scenario(scenario_file)
+    world = resolve_world(scenario)
+    out = []
+    for x in json.loads(report.read_text())["offline"]:
+        car = world.car(scenario.truth[x["eoi_id"]]).centre
+        out.append({"eoi": x["eoi_id"], "probability": x["probability"],
+                    "correct": math.dist((x["x"], x["y"], x["z"]), car) <= MATCH_RADIUS_M})
+    return out
+
+
 def load(bench: Path) -> dict[str, dict[str, Run]]:
     """config -> scenario -> metrics of every scored run."""
     out: dict[str, dict[str, Run]] = {}
     for path in sorted(bench.glob("runs/*/*/metrics.json")):
         m = json.loads(path.read_text())
         if m.get("scored") and m.get("status") in ("time_limit", "all_reported"):
+            m["_offline"] = _offline(path.parent)
             out.setdefault(path.parent.parent.name, {})[path.parent.name] = m
     return out
 
@@ -53,12 +72,19 @@ def _pct(a: float | None) -> str:
     return "-" if a is None else f"{100 * a:.1f} %"
 
 
+def _low_offline(r: Run, low: float) -> tuple[int, int]:
+    """The run's offline reports below `low` P(match), and how many of them were correct."""
+    doubted = [x for x in r["_offline"] if x["probability"] < low]
+    return len(doubted), sum(x["correct"] for x in doubted)
+
+
 def section(title: str, runs: dict[str, dict[str, Run]], scenarios: set[str], reference: str,
-            configs: Sequence[str]) -> list[str]:
+            configs: Sequence[str], low: float) -> list[str]:
     """The two tables of one subset of scenarios."""
     lines = [f"### {title} ({len(scenarios)} scenarios)", "",
-             "| config | runs | " + " | ".join(n for n, _ in METRICS) + " | withdrawn (correct) | to time limit "
-             "| mission s | track-id share | ID switches |", "|---|---|" + "---|" * (len(METRICS) + 5)]
+             "| config | runs | " + " | ".join(n for n, _ in METRICS) + f" | withdrawn (correct) | offline P < {low:g} "
+             "(correct) | to time limit | mission s | track-id share | ID switches |",
+             "|---|---|" + "---|" * (len(METRICS) + 6)]
     for c in configs:
         rs = [runs[c][s] for s in sorted(scenarios) if s in runs.get(c, {})]
         if not rs:
@@ -71,12 +97,13 @@ def section(title: str, runs: dict[str, dict[str, Run]], scenarios: set[str], re
         wd = sum(r["online"].get("withdrawn", 0) for r in rs)
         wdc = sum(r["online"].get("withdrawn_correct", 0) for r in rs)
         limit = sum(r["status"] == "time_limit" for r in rs)
+        low_n, low_ok = (sum(x) for x in zip(*(_low_offline(r, low) for r in rs)))
         t_cells = ([_pct(tracks.id_share), f"{_pct(tracks.switch_rate)} ({tracks.switches}/{tracks.pairs})"]
                    if tracked else ["-", "-"])
         if tracked and tracked != len(rs):
             t_cells[0] += f" (n={tracked})"
         lines.append(f"| {c} | {len(rs)} | " + " | ".join(_ci([f(r) for r in rs]) for _, f in METRICS)
-                     + f" | {wd} ({wdc}) | {limit}/{len(rs)} | {_ci([r['mission_time_s'] for r in rs])} | "
+                     + f" | {wd} ({wdc}) | {low_n} ({low_ok}) | {limit}/{len(rs)} | {_ci([r['mission_time_s'] for r in rs])} | "
                      + " | ".join(t_cells) + " |")
     lines += ["", f"Paired: {reference} minus each configuration on the scenarios both ran (mean ± 95 % interval; "
               "won / tied / lost scenarios on that metric).", "",
@@ -100,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("bench", type=Path)
     ap.add_argument("--reference", default="neusis")
+    ap.add_argument("--low", type=float, default=0.5, help="count offline reports below this P(match)")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
     runs = load(args.bench)
@@ -114,9 +142,9 @@ def main(argv: list[str] | None = None) -> int:
 
     clear = {s for s in every if condition(s) == ("clear", "day")}
     lines = [f"## {args.bench}: {', '.join(configs)}", ""]
-    lines += section("all", runs, every, args.reference, configs)
-    lines += section("clear day", runs, clear, args.reference, configs)
-    lines += section("adverse (fog, snow, rain, dusk, night)", runs, every - clear, args.reference, configs)
+    lines += section("all", runs, every, args.reference, configs, args.low)
+    lines += section("clear day", runs, clear, args.reference, configs, args.low)
+    lines += section("adverse (fog, snow, rain, dusk, night)", runs, every - clear, args.reference, configs, args.low)
     text = "\n".join(lines)
     print(text)
     if args.out:
