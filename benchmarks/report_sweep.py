@@ -1,7 +1,7 @@
 """Choose the world model's report rule by a sweep on TRAINING seeds: report threshold, minimum observations
 and withdrawal threshold, scored on recorded GRiD streams (`neusis.worldmodel_eval`).
 
-    .venv/bin/python benchmarks/report_sweep.py [--seeds 2000..2013] [--frames 300] [--streams DIR] [--workers 2]
+    .venv/bin/python benchmarks/report_sweep.py [--seeds 2000..2020] [--frames 300] [--streams DIR] [--workers 2]
 
 Each training seed is recorded once per condition (the scripted lawnmower flight, the `neusis` preset's
 perception; saved under --streams and reused), then every combination of the grid is replayed through
@@ -61,8 +61,8 @@ def score(args: tuple[list[Path], float, int, float]) -> dict[str, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seeds", type=parse_seeds, default=parse_seeds("2000..2013"),
-                    help="training seeds (default 2000..2013, 2 per condition: neither CarNet's training scenes "
+    ap.add_argument("--seeds", type=parse_seeds, default=parse_seeds("2000..2020"),
+                    help="training seeds (default 2000..2020, 3 per condition: neither CarNet's training scenes "
                          "0..63 nor the confusion fit's 1000..1003)")
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--streams", type=Path, default=Path("/tmp/neusis-streams"))
