@@ -2,6 +2,7 @@
 and withdrawal threshold, scored on recorded GRiD streams (`neusis.worldmodel_eval`).
 
     .venv/bin/python benchmarks/report_sweep.py [--seeds 2000..2020] [--frames 300] [--streams DIR] [--workers 2]
+        [--withdraw 0.5]
 
 Each training seed is recorded once per condition (the scripted lawnmower flight, the `neusis` preset's
 perception; saved under --streams and reused), then every combination of the grid is replayed through
@@ -31,7 +32,8 @@ CONDITIONS = (("clear", "day"), ("fog", "day"), ("snow", "day"), ("rain", "day")
               ("clear", "night"), ("fog", "dusk"))
 REPORT = (0.6, 0.7, 0.8, 0.9)
 MIN_OBS = (1, 2, 3)
-WITHDRAW = (0.3, 0.5)
+WITHDRAW = (0.5,)
+"""Withdrawal thresholds swept by default (`--withdraw` for more: 0.3 and 0.5 tied everywhere on the first sweep)."""
 
 
 def streams(seeds: list[int], frames: int, folder: Path) -> list[Path]:
@@ -67,6 +69,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--streams", type=Path, default=Path("/tmp/neusis-streams"))
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--withdraw", type=float, nargs="+", default=list(WITHDRAW), help="withdrawal thresholds to sweep")
     args = ap.parse_args()
     bad = [s for s in args.seeds if s not in TRAINING_SEEDS]
     if bad:
@@ -74,7 +77,7 @@ def main() -> None:
     args.streams.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     paths = streams(args.seeds, args.frames, args.streams)
-    grid = [(paths, r, n, w) for r, n, w in itertools.product(REPORT, MIN_OBS, WITHDRAW) if w <= r]
+    grid = [(paths, r, n, w) for r, n, w in itertools.product(REPORT, MIN_OBS, args.withdraw) if w <= r]
     rows = []
     with ProcessPoolExecutor(args.workers) as pool:
         for x in pool.map(score, grid):
