@@ -47,8 +47,8 @@ class WorldModelConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     mode: Mode = "bayesian"
-    report_threshold: float = Field(0.7, gt=0, le=1, description="P(match) that makes an online report (see "
-                                    "benchmarks/results/report-sweep-2026-12-16.md: not yet decided by a sweep)")
+    report_threshold: float = Field(0.7, gt=0, le=1, description="P(match) that makes an online report (0.7 beat "
+                                    "the replay sweep's 0.9 in the closed loop: benchmarks/results/report-sweep-2026-12-16.md)")
     min_observations: int = Field(2, ge=1, description="observations an object needs before it is reported "
                                                       "(accumulating modes)")
     update_margin: float = Field(0.05, ge=0, description="a new candidate must beat the reported one by this")
