@@ -25,18 +25,17 @@ def nearest_first(points: Sequence[np.ndarray | None], centres: Sequence[np.ndar
                   radius_m: float) -> dict[int, int]:
     """Greedy nearest-first matching of points to centres within `radius_m`: point index -> centre index
     (each used at most once; a None point matches nothing)."""
-    pairs = []
-    for i, p in enumerate(points):
-        if p is None:
-            continue
-        for j, c in enumerate(centres):
-            d = float(np.linalg.norm(np.asarray(p, dtype=np.float64) - c))
-            if d <= radius_m:
-                pairs.append((d, i, j))
-    pairs.sort()
+    rows = [i for i, p in enumerate(points) if p is not None]
+    if not rows or not len(centres):
+        return {}
+    pts = np.asarray([points[i] for i in rows], dtype=np.float64).reshape(len(rows), -1)
+    d = np.linalg.norm(pts[:, None, :] - np.asarray(centres, dtype=np.float64)[None, :, :], axis=-1)
+    r, c = np.nonzero(d <= radius_m)          # only the pairs within the radius, as (distance, point, centre)
+    order = np.lexsort((c, r, d[r, c]))       # nearest first; ties by point, then centre index
     out: dict[int, int] = {}
     taken: set[int] = set()
-    for _, i, j in pairs:
+    for k in order.tolist():
+        i, j = rows[int(r[k])], int(c[k])
         if i in out or j in taken:
             continue
         out[i] = j
