@@ -1,6 +1,6 @@
 """GRiD benchmark: per-frame latency for 1, 2 and 4 EOIs, and what the sandbox adds per program.
 
-    .venv/bin/python benchmarks/grid_latency.py [--seed 50000] [--frames 30] [--repeats 3]
+    .venv/bin/python benchmarks/grid_latency.py [--seed 50000] [--frames 30] [--repeats 3] [--out FILE]
 
 Frames (320x240) are rendered once along the evaluation flight of one scenario. Each configuration
 runs the synthesizer's programs for 1, 2 and 4 EOI descriptions on the same frames, interleaved
@@ -25,12 +25,14 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import argparse  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
+from pathlib import Path
 from typing import Any
 
 from mission import GeneratorRequest, generate_scenario
 from mission.descriptions import parse_description
 from neusis.agent import make_environment, make_grid, tool_resources
 from neusis.flights import camera_frames, flight_poses
+from neusis.provenance import recorded
 from neusis.run_config import PRESETS
 from reasoner import Candidate, ToolError
 from tools import Detection, Toolkit
@@ -74,7 +76,14 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=50000)
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--repeats", type=int, default=3, help="passes over the frames (tracker reset between)")
+    ap.add_argument("--out", type=Path, help="also write what is printed to this results file, with date, machine and command")
     args = ap.parse_args()
+    with recorded(args.out, "GRiD latency and sandbox overhead"):
+        run(args)
+
+
+def run(args: argparse.Namespace) -> None:
+    """Measure and print (grid latency and sandbox overhead)."""
 
     scenario = generate_scenario(GeneratorRequest(seed=args.seed))
     oracle = PRESETS["oracle"]

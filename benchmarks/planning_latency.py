@@ -1,7 +1,7 @@
 """SNaC planning latency: AOI-selection solves with CP-SAT and MiniZinc side by side, the travel-time matrix,
 a coverage plan and a whole replan, for 4, 8 and 12 AOIs.
 
-    .venv/bin/python benchmarks/planning_latency.py [--layouts 3] [--repeats 3] [--minizinc-limit 10]
+    .venv/bin/python benchmarks/planning_latency.py [--layouts 3] [--repeats 3] [--minizinc-limit 10] [--out FILE]
 
 Layouts are synthetic and seeded (the generator makes at most 6 AOIs): n AOIs of 40-110 m on the
 500 m world, 3 KOZs between them, random priors for 4 EOIs, the UAV at a corner; the camera is the
@@ -16,12 +16,14 @@ import argparse
 import statistics
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 from shapely.geometry import Polygon, box
 
 from mission.frame import CameraIntrinsics
 from mission.schema import AOI, EOI, KOZ, Mission, Start
+from neusis.provenance import recorded
 from snac import (AOITravel, Footprint, GridCoverage, Navigator, PlannerContext, build_problem, minizinc_solvers,
                   planners, prior_state, solve_cpsat, solve_minizinc)
 
@@ -57,7 +59,14 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--minizinc-limit", type=float, default=10.0, help="MiniZinc time limit per phase (s)")
     p.add_argument("--sizes", default="4,8,12", help="numbers of AOIs")
+    p.add_argument("--out", type=Path, help="also write what is printed to this results file, with date, machine and command")
     args = p.parse_args()
+    with recorded(args.out, "SNaC planning latency"):
+        run(args)
+
+
+def run(args: argparse.Namespace) -> None:
+    """Measure and print (snac planning latency)."""
     warnings.filterwarnings("ignore")
     k = CameraIntrinsics.from_fov(320, 240)
     fp = Footprint.of_camera(30.0, k.width, k.height, k.fx, k.fy, -50.0, 60.0)

@@ -1,6 +1,7 @@
 """Render benchmark: RGB + depth + segmentation with weather effects, median ms per frame.
 
     .venv/bin/python benchmarks/render.py [--seeds 50000,50001] [--frames 20] [--sizes 320x240,640x480]
+                                          [--world-sizes 500,2000] [--out FILE]
 
 Frames are rendered along the scripted lawnmower flight over each scenario's AOIs (`neusis.flights`)
 at the mission altitude, with the default gimbal pitch, for every weather and time of day; all configurations run in one process,
@@ -12,6 +13,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -20,6 +22,7 @@ from mission.frame import CameraPose
 from neusis.arguments import DEFAULT_CONDITIONS as CONDITIONS
 from neusis.flights import flight_poses
 from sim import BuiltinSimulator, SimConfig
+from neusis.provenance import recorded
 
 def poses_along_flight(scenario, n: int) -> list[CameraPose]:
     """n camera poses spread evenly along the scripted lawnmower flight (`neusis.flights`)."""
@@ -33,7 +36,15 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=20)
     ap.add_argument("--sizes", default="320x240,640x480")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--world-sizes", default="500,2000", help="world sizes (m) whose simulator reset is timed")
+    ap.add_argument("--out", type=Path, help="also write what is printed to this results file, with date, machine and command")
     args = ap.parse_args()
+    with recorded(args.out, "Render benchmark"):
+        run(args)
+
+
+def run(args: argparse.Namespace) -> None:
+    """Measure and print (render benchmark)."""
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     times: dict[tuple[int, int, str, str], list[float]] = {}
     resets: list[float] = []
@@ -67,7 +78,17 @@ def main() -> None:
                   f"{float(np.percentile(v, 90)):8.1f} {len(v):4d}")
         print(f"{w}x{h:<5} {'all':>12} {statistics.median(allv):10.1f} {float(np.percentile(allv, 90)):8.1f} "
               f"{len(allv):4d}")
-    print(f"simulator reset (scene build, shadow map, prior maps): median {statistics.median(resets):.2f} s")
+    print(f"simulator reset (scene build, shadow map, prior maps): median {statistics.median(resets):.2f} s "
+          f"over {len(resets)} resets of 500 m worlds")
+    seed = int(args.seeds.split(",")[0])
+    w, h = sizes[0]
+    for size_m in (int(s) for s in args.world_sizes.split(",")):
+        scenario = generate_scenario(GeneratorRequest(seed=seed, size_m=size_m))
+        sim = BuiltinSimulator(SimConfig(width=w, height=h, segmentation=True, render_threads=args.threads))
+        t0 = time.perf_counter()
+        sim.reset(scenario)
+        print(f"simulator reset, {size_m} m world (seed {seed}, {w}x{h}): {time.perf_counter() - t0:.2f} s")
+        sim.close()
 
 
 if __name__ == "__main__":

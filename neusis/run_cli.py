@@ -19,6 +19,7 @@ from mission import EVALUATION_SEEDS, GeneratorRequest, ScenarioError, atomic_wr
 
 from .arguments import TIMES_OF_DAY, WEATHERS, parse_seeds
 from .bench_stats import bound_table, kth, mean_ci, paired_table
+from .provenance import collect
 from .reason_cli import add_llm_options, llm_settings
 from .run_config import PRESETS, ConfigError, RunConfig, load_config
 
@@ -238,7 +239,8 @@ def _scored(run: dict[str, Any]) -> bool:
 
 
 def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path) -> None:
-    """results.csv (one row per run) and results.md (mean and 95 % interval per configuration)."""
+    """results.csv (one row per run) and results.md (its provenance: date, machine, code, command; then the
+    mean and 95 % interval per configuration)."""
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["config", "scenario", "status", *[name for name, _ in COLUMNS]])
@@ -247,7 +249,8 @@ def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path
         w.writerow([r["config_name"], r["scenario"], r.get("status"),
                     *[(f"{f(r):.3f}" if ok and f(r) is not None else "") for _, f in COLUMNS]])
     atomic_write_text(out / "results.csv", buf.getvalue())
-    lines = ["| config | runs | " + " | ".join(name for name, _ in COLUMNS) + " |",
+    lines = ["# neusis bench", "", collect().markdown(),
+             "| config | runs | " + " | ".join(name for name, _ in COLUMNS) + " |",
              "|---|---|" + "---|" * len(COLUMNS)]
     for c in configs:
         rows = [r for r in results if r["config_name"] == c]

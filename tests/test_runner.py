@@ -244,6 +244,7 @@ def test_bench_tables_have_the_papers_columns(tmp_path: Path) -> None:
     results.append({"status": "crash", "config_name": "baseline", "scenario": "s3"})
     write_bench(results, ["baseline"], tmp_path)
     md = (tmp_path / "results.md").read_text()
+    assert md.startswith("# neusis bench\n") and "- machine: " in md and "- command: `" in md
     assert "| baseline | 3 (+1 failed) | 50.0 ± 0.0 | 25.0 ± 0.0 | 50.0 ± 0.0 | 10.0 ± 0.0 | - |" in md
     rows = (tmp_path / "results.csv").read_text().splitlines()
     assert rows[0].startswith("config,scenario,status,F1 offline,F1 online,success") and len(rows) == 5

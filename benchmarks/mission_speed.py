@@ -1,0 +1,69 @@
+"""Wall time of whole missions from a `neusis bench` directory: median and worst, frames per second, component shares.
+
+    .venv/bin/neusis bench --seeds 50000..50011 --configs benchmarks/configs/neusis-full-300s.toml --out runs/perf
+    .venv/bin/python benchmarks/mission_speed.py runs/perf [--out FILE]
+
+Reads every run's `metrics.json` (`wall_s`, `frames`, `mission_time_s`, `component_s`). The shares are
+each component's seconds summed over the runs, over the summed wall time; what is left is the loop's
+own work (observers, the picture at the end, start-up). Run the bench with `--workers 1` for wall
+times that are not shared with another mission.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from pathlib import Path
+from typing import Any
+
+from neusis.provenance import recorded
+
+
+def runs(bench: Path) -> dict[str, list[dict[str, Any]]]:
+    """Configuration name -> the metrics of its finished runs."""
+    out: dict[str, list[dict[str, Any]]] = {}
+    for path in sorted(bench.glob("runs/*/*/metrics.json")):
+        m = json.loads(path.read_text())
+        if m.get("status") in ("time_limit", "all_reported"):
+            out.setdefault(m.get("config", path.parent.parent.name), []).append(m)
+    return out
+
+
+def summary(metrics: list[dict[str, Any]]) -> list[str]:
+    """Lines for one configuration's runs."""
+    wall = [m["wall_s"] for m in metrics]
+    fps = [m["frames_per_s"] for m in metrics]
+    total = sum(wall)
+    comp: dict[str, float] = {}
+    for m in metrics:
+        for k, v in m.get("component_s", {}).items():
+            comp[k] = comp.get(k, 0.0) + v
+    shares = ", ".join(f"{k} {100 * v / total:.1f} %" for k, v in sorted(comp.items(), key=lambda kv: -kv[1]))
+    rest = 100 * (total - sum(comp.values())) / total
+    sim = [m["mission_time_s"] for m in metrics]
+    return [f"  runs {len(metrics)}, simulated {statistics.median(sim):.0f} s median ({min(sim):.0f}-{max(sim):.0f} s), "
+            f"{statistics.median([m['frames'] for m in metrics]):.0f} frames median",
+            f"  wall: median {statistics.median(wall):.1f} s, worst {max(wall):.1f} s, best {min(wall):.1f} s",
+            f"  {statistics.median(fps):.1f} frames per second in the loop (median of metrics.json's frames_per_s; "
+            f"{1000 / statistics.median(fps):.0f} ms per frame)",
+            f"  time: {shares}, rest (loop, observers, start-up) {rest:.1f} %",
+            "  per run: " + ", ".join(f"{m['scenario_seed']} {m['wall_s']:.1f} s" for m in metrics)]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("bench", type=Path, help="a `neusis bench --out` directory")
+    ap.add_argument("--out", type=Path, help="also write what is printed to this results file, with date, machine and command")
+    args = ap.parse_args()
+    found = runs(args.bench)
+    if not found:
+        ap.error(f"{args.bench}: no finished run (runs/*/*/metrics.json)")
+    with recorded(args.out, "Whole missions: wall time"):
+        for name, metrics in found.items():
+            print(name)
+            print("\n".join(summary(metrics)))
+
+
+if __name__ == "__main__":
+    main()
