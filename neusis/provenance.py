@@ -70,8 +70,10 @@ def _command(argv: Sequence[str]) -> str:
     exe = Path(sys.executable)
     python = ".venv/bin/python" if exe.parent.parent.name == ".venv" else exe.name
     first = Path(argv[0]) if argv else Path("?")
-    if first.name == "neusis" or first.name == "__main__.py":
+    if first.name == "neusis" or (first.parent.name == "neusis" and first.name in ("__main__.py", "cli.py")):
         return shlex.join([".venv/bin/neusis", *argv[1:]])
+    if first.name == "__main__.py":  # python -m PACKAGE
+        return shlex.join([python, "-m", first.parent.name, *argv[1:]])
     try:
         first = first.resolve().relative_to(Path.cwd())
     except ValueError:
