@@ -57,6 +57,7 @@ from .agent import truth_resources
 from .arguments import (DEFAULT_CONDITIONS, TIMES_OF_DAY, WEATHERS, choices, conditions_from, names, parse_conditions,
                         parse_seeds, parse_size, positive)
 from .flights import FRAME_INTERVAL_S, LANE_SPACING_M, SPEED_MPS, STEP_M, flight_poses, select_frames
+from .provenance import collect
 from .run_config import PRESETS
 
 FORMAT = "neusis-perception-eval/1"
@@ -592,7 +593,7 @@ def format_tables(res: dict[str, Any]) -> str:
 def format_markdown(res: dict[str, Any]) -> str:
     """The results as a Markdown report."""
     s = res["settings"]
-    lines = ["# Perception benchmark", "",
+    lines = ["# Perception benchmark", "", collect().markdown(),
              f"Seeds {', '.join(map(str, s['seeds']))}; conditions {', '.join(s['conditions'])}; "
              f"{s['frames_per_seed_and_condition']} frames per seed and condition at {s['size']} "
              f"({s['frames_rendered']} frames rendered), one every {s['step_m']:g} m along the flight; "

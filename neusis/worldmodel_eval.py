@@ -38,6 +38,7 @@ from worldmodel.reports import reports_document
 from .agent import make_environment, make_grid, parse_descriptions, tool_resources
 from .arguments import DEFAULT_CONDITIONS, parse_conditions, parse_seeds
 from .flights import camera_frames, flight_poses
+from .provenance import collect
 from .run_config import PRESETS, ConfigError, RunConfig, load_config
 
 MODES = ("reasoning", "naive", "bayesian")
@@ -227,7 +228,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     res = evaluate(streams, out=args.out)
     table = format_table(res)
     sys.stdout.write(table)
-    atomic_write_text(args.out / "results.txt", table)
+    atomic_write_text(args.out / "results.txt", f"Table III (neusis worldmodel eval)\n\n{collect().markdown()}\n{table}")
     atomic_write_text(args.out / "results.json", json.dumps(res, indent=1) + "\n")
     print(f"wrote {args.out / 'results.txt'}, results.json, reports/ [{time.perf_counter() - t0:.0f} s]")
     return 0

@@ -138,7 +138,7 @@ def test_tiny_run_scores_the_oracle_perfectly(tiny, capsys) -> None:
     printed = capsys.readouterr().out
     assert "weak-wm" in printed and "targets" in printed and "results.json" in printed
     res = json.loads((out / "results.json").read_text())
-    assert (out / "results.md").read_text().startswith("# Perception benchmark")
+    assert (out / "results.md").read_text().startswith("# Perception benchmark\n\n- date: ")
     assert {"format", "settings", "configs", "skipped", "results", "targets", "runtime_s"} <= set(res)
     assert res["format"] == pe.FORMAT and res["settings"]["frames_rendered"] == 3
     for name in ("oracle-all", "weak-wm"):

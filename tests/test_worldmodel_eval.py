@@ -79,7 +79,7 @@ def test_cli_eval_then_explain(stream: Stream, tmp_path: Path, capsys) -> None:
     assert main(["worldmodel", "eval", "--seeds", str(SEED), "--conditions", "clear/day", "--frames", str(FRAMES),
                  "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "F1 online" in printed and (out / "results.txt").is_file()
+    assert "F1 online" in printed and "- command: `" in (out / "results.txt").read_text()
     reports = sorted((out / "reports").glob("*-bayesian.json"))
     assert reports and json.loads(reports[0].read_text())["format"] == "neusis-reports/1"
     assert main(["explain", str(reports[0])]) == 0
