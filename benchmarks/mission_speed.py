@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from neusis.provenance import recorded
+from neusis.run_cli import COMPLETE
 
 
 def runs(bench: Path) -> dict[str, list[dict[str, Any]]]:
@@ -25,7 +26,7 @@ def runs(bench: Path) -> dict[str, list[dict[str, Any]]]:
     out: dict[str, list[dict[str, Any]]] = {}
     for path in sorted(bench.glob("runs/*/*/metrics.json")):
         m = json.loads(path.read_text())
-        if m.get("status") in ("time_limit", "all_reported"):
+        if m.get("status") in COMPLETE:
             out.setdefault(m.get("config", path.parent.parent.name), []).append(m)
     return out
 

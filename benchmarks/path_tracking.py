@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-from neusis.provenance import write_result
+from neusis.provenance import recorded
 from sim import PointMassUAV, SimConfig, UAVLimits, UAVState
 
 ALTITUDE_M = 20.0
@@ -98,11 +98,8 @@ def main() -> None:
     lines += [f"worst: {top[0]:.3f} m on path {top[1]} at {top[2]:.3g} m/s; "
               f"{not_arrived} flights did not stop at their last waypoint",
               f"time: {elapsed:.1f} s"]
-    text = "\n".join(lines)
-    print(text)
-    if args.out:
-        write_result(args.out, text, "Path-tracking benchmark")
-        print(f"results written to {args.out}")
+    with recorded(args.out, "Path-tracking benchmark"):
+        print("\n".join(lines))
 
 
 if __name__ == "__main__":

@@ -33,24 +33,24 @@ class Provenance:
                 f"{self.system}, Python {self.python}\n- code: {self.commit}\n- command: `{self.command}`\n")
 
 
-def _cpu_model() -> str:
+def _proc_field(path: str, key: str) -> str | None:
+    """The value after `key:` on the first line of a /proc file that starts with `key`; None where absent."""
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
+        for line in Path(path).read_text().splitlines():
+            if line.startswith(key):
                 return line.split(":", 1)[1].strip()
     except OSError:
         pass
-    return platform.processor() or platform.machine()
+    return None
+
+
+def _cpu_model() -> str:
+    return _proc_field("/proc/cpuinfo", "model name") or platform.processor() or platform.machine()
 
 
 def _memory_gib() -> float:
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemTotal:"):
-                return int(line.split()[1]) / 2**20
-    except OSError:
-        pass
-    return float("nan")
+    kib = _proc_field("/proc/meminfo", "MemTotal")  # "24576000 kB"
+    return int(kib.split()[0]) / 2**20 if kib else float("nan")
 
 
 def _commit(repo: Path) -> str:

@@ -16,6 +16,7 @@ import statistics
 import pytest
 
 from neusis.cli import main
+from neusis.run_cli import COMPLETE
 
 SEEDS = "50000,50002,50003"
 #: Mean over the scenarios, in percent. Measured on 2026-12-18: `neusis` success 83.3 and offline F1
@@ -45,7 +46,7 @@ def mean(rows: list[dict[str, str]], column: str) -> float:
 @pytest.mark.slow
 def test_every_mission_ran_to_its_end(bench: dict[str, list[dict[str, str]]]) -> None:
     for config in ("neusis", "baseline"):
-        assert [r["status"] in ("time_limit", "all_reported") for r in bench[config]] == [True] * 3, bench[config]
+        assert [r["status"] in COMPLETE for r in bench[config]] == [True] * 3, bench[config]
         assert all(float(r["KOZ violations"]) == 0 for r in bench[config])
 
 
