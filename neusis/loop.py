@@ -6,6 +6,10 @@
     every observer sees the tick                events, reports, metrics, pictures, progress
     if a trigger fires (plan done, EOI reported, belief changed): command = agent.planner.plan(state)
 
+With a `Rewindable` environment (the built-in simulator) the next step and frame are made in a
+background thread while GRiD and the world model work on this frame, assuming the command stays;
+a new plan rewinds that step first, so the flight is the one made without it (`LoopSettings.step_ahead`).
+
 Observers are composed around the loop (as Gymnasium composes wrappers around an Env): behaviour
 is added by adding one, never by a flag in here. They receive immutable values and may not change
 what the agent sees.
@@ -16,6 +20,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from concurrent import futures
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
@@ -23,7 +28,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 from grid import FrameObservations
 from mission.frame import Frame, Pose
 from mission.schema import Scenario
-from sim import Environment, FlyPath, Hover, StepResult
+from sim import Environment, FlyPath, Hover, Rewindable, StepResult
 from snac import BELIEF_CHANGED, EOI_REPORTED, PLAN_DONE, START, Plan, PlanningState
 from worldmodel import AOIBeliefs, Report, WorldModel
 
@@ -44,6 +49,16 @@ class LoopSettings:
     camera_hz: float = 2.0
     speed_mps: float = 10.0
     stop_when_all_reported: bool = True
+    step_ahead: bool = True  # with a `Rewindable` environment: the next frame renders while the agent works
+
+
+@dataclass(frozen=True)
+class _Ahead:
+    """The next tick's step and frame, being made in the background from the state at `checkpoint` (time `t`)."""
+
+    checkpoint: object
+    t: float
+    step: futures.Future[tuple[StepResult, Frame, float]]
 
 
 @dataclass(frozen=True)
@@ -144,6 +159,7 @@ class MissionLoop:
         self._last_beliefs: AOIBeliefs | None = None
         self._frames = 0
         self._hovering = False  # the last plan was empty: `plan_done` does not ask again
+        self._pool: futures.ThreadPoolExecutor | None = None  # steps ahead, during `run`
 
     # ----------------------------------------------------------------------------------- helpers
     def _time(self) -> float:
@@ -205,22 +221,52 @@ class MissionLoop:
         seconds = {"render": render_s, "planning": agent.setup_s.get("planning", 0.0) + time.perf_counter() - t0}
         return agent, RunStart(scenario, agent, self.env.pose(), plan, seconds)
 
-    def _tick(self, agent: Agent, dt: float, limit_s: float) -> Tick:
-        """Advance by one camera period (never past the limit) and run perception and the world model."""
+    def _step(self, dt: float, limit_s: float) -> tuple[StepResult, Frame, float]:
+        """Advance by one camera period (never past the limit) and render: the step, the frame, the wall time."""
         t0 = time.perf_counter()
         step = self.env.step(min(dt, limit_s - self.env.time_s))
-        frame = self.env.frame()
+        return step, self.env.frame(), time.perf_counter() - t0
+
+    def _ahead(self, dt: float, limit_s: float) -> _Ahead | None:
+        """Start the next tick's step and frame in the background (the environment can rewind, a tick is left)."""
+        if self._pool is None or self.env.time_s + 1e-9 >= limit_s:
+            return None
+        assert isinstance(self.env, Rewindable)
+        checkpoint = self.env.checkpoint()
+        return _Ahead(checkpoint, self.env.time_s, self._pool.submit(self._step, dt, limit_s))
+
+    def _rewind(self, ahead: _Ahead | None) -> None:
+        """Undo a step made ahead (it assumed the command would not change): wait for it, restore the state."""
+        if ahead is not None:
+            futures.wait([ahead.step])
+            self.env.restore(ahead.checkpoint)
+
+    def _tick(self, agent: Agent, dt: float, limit_s: float, ahead: _Ahead | None) -> tuple[Tick, _Ahead | None]:
+        """One camera tick (the step made ahead, if any, else one now); GRiD and the world model on its frame,
+        with the next tick's step and frame made ahead meanwhile."""
+        made = None
+        if ahead is not None:
+            try:
+                made = ahead.step.result()
+            except Exception:  # noqa: BLE001 - made again below, where the error shows as it would have
+                self._rewind(ahead)
+        step, frame, render_s = made if made is not None else self._step(dt, limit_s)
         self._frames += 1
         t1 = time.perf_counter()
-        fo = agent.grid.process(frame)
-        t2 = time.perf_counter()
-        wm = agent.world_model
-        reports = wm.update(fo, wm.coverage.cells_seen_in(frame))
-        t3 = time.perf_counter()
+        following = self._ahead(dt, limit_s)
+        try:
+            fo = agent.grid.process(frame)
+            t2 = time.perf_counter()
+            wm = agent.world_model
+            reports = wm.update(fo, wm.coverage.cells_seen_in(frame))
+            t3 = time.perf_counter()
+        except BaseException:
+            self._rewind(following)
+            raise
         inner = sum(fo.program_seconds.values())
         return Tick(step, frame, fo, tuple(reports), wm,
-                    {"render": t1 - t0, "tools": inner, "sandbox": max(t2 - t1 - inner, 0.0), "world_model": t3 - t2},
-                    t2 - t1)
+                    {"render": render_s, "tools": inner, "sandbox": max(t2 - t1 - inner, 0.0), "world_model": t3 - t2},
+                    t2 - t1), following
 
     def run(self, scenario: Scenario) -> RunEnd:
         """Fly the mission; every observer's `on_end` runs whatever happened."""
@@ -235,24 +281,36 @@ class MissionLoop:
                 o.on_start(start)
             dt = 1.0 / self.settings.camera_hz
             loop_start = time.perf_counter()
-            while self.env.time_s + 1e-9 < m.time_limit_s:
-                reason = self._stop_reason()
-                if reason is not None:
-                    break
-                tick = self._tick(agent, dt, m.time_limit_s)
-                for o in self.observers:
-                    o.on_tick(tick)
-                if self.settings.stop_when_all_reported and agent.world_model.confident():
-                    status = "all_reported"
-                    break
-                trigger, beliefs = self._trigger(agent, tick.step, tick.reports)
-                if trigger is not None:
-                    t0 = time.perf_counter()
-                    plan = self._plan(agent, scenario, (tick.step.pose.x, tick.step.pose.y), trigger, beliefs)
-                    planned = Planned(self.env.time_s, plan, trigger, time.perf_counter() - t0)
+            ahead: _Ahead | None = None  # a step ahead exists only while a tick is left before the limit
+            self._pool = (futures.ThreadPoolExecutor(1, thread_name_prefix="neusis-step-ahead")
+                          if self.settings.step_ahead and isinstance(self.env, Rewindable) else None)
+            try:
+                while ahead is not None or self.env.time_s + 1e-9 < m.time_limit_s:
+                    reason = self._stop_reason()
+                    if reason is not None:
+                        break
+                    current, ahead = ahead, None  # consumed by the tick (or rewound by it when it fails)
+                    tick, ahead = self._tick(agent, dt, m.time_limit_s, current)
                     for o in self.observers:
-                        o.on_plan(planned)
-                loop_s = time.perf_counter() - loop_start
+                        o.on_tick(tick)
+                    if self.settings.stop_when_all_reported and agent.world_model.confident():
+                        status = "all_reported"
+                        break
+                    trigger, beliefs = self._trigger(agent, tick.step, tick.reports)
+                    if trigger is not None:
+                        self._rewind(ahead)  # the step ahead flew the old command
+                        ahead = None
+                        t0 = time.perf_counter()
+                        plan = self._plan(agent, scenario, (tick.step.pose.x, tick.step.pose.y), trigger, beliefs)
+                        planned = Planned(self.env.time_s, plan, trigger, time.perf_counter() - t0)
+                        for o in self.observers:
+                            o.on_plan(planned)
+                    loop_s = time.perf_counter() - loop_start
+            finally:
+                self._rewind(ahead)  # never taken: the world is where the last tick left it
+                if self._pool is not None:
+                    self._pool.shutdown()
+                    self._pool = None
             if status == "running":
                 status = "interrupted" if reason is not None else "time_limit"
         except Exception as exc:  # noqa: BLE001 - the observers must say what happened

@@ -193,7 +193,7 @@ class MissionRunner:
             if env is None:
                 env = make_environment(c)
             loop = MissionLoop(env, lambda s, e: assemble_agent(c, s, e, self.cache_dir, self.extra_modules),
-                               observers, LoopSettings(c.camera_hz, c.speed_mps, c.stop_when_all_reported),
+                               observers, LoopSettings(c.camera_hz, c.speed_mps, c.stop_when_all_reported, c.step_ahead),
                                should_stop=self._stopped)
             loop.run(self.scenario)
         except Exception as exc:  # noqa: BLE001 - no environment: the run directory still says why

@@ -2,8 +2,10 @@
 
 `Environment` is the only door through which the mission loop reaches a world. Two optional
 capabilities sit beside it: `GroundTruth` (what the world really holds, for oracle tools and
-scoring only) and `CameraViews` (frames from any camera pose without flying there, for
-evaluation and training flights). Check for them with `isinstance(env, GroundTruth)`.
+scoring only), `CameraViews` (frames from any camera pose without flying there, for
+evaluation and training flights) and `Rewindable` (save the dynamic state and go back to it: the
+loop steps such a world one frame ahead while the agent works). Check for them with
+`isinstance(env, GroundTruth)`.
 """
 
 from __future__ import annotations
@@ -188,4 +190,21 @@ class CameraViews(Protocol):
     def render(self, camera: CameraPose, pose: Pose | None = None, *, t: float | None = None,
                index: int | None = None) -> Frame:
         """The frame seen from `camera`, stamped with time `t` and `index` (defaults: now, the next index)."""
+        ...
+
+
+@runtime_checkable
+class Rewindable(Protocol):
+    """An environment that saves its dynamic state (UAV, time, frame counter) and goes back to it.
+
+    The mission loop uses it to step and render the next frame while the agent works on the current
+    one, and rewinds when the agent's decision (a new plan) changes that step; the flight is the
+    same as without it. `restore` may be called more than once with the same checkpoint."""
+
+    def checkpoint(self) -> object:
+        """The dynamic state now (after `reset`)."""
+        ...
+
+    def restore(self, checkpoint: object) -> None:
+        """Go back to a state from this environment's `checkpoint` (since the last `reset`)."""
         ...

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import copy
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import shapely
@@ -55,8 +57,21 @@ def street_lamps(layout: Layout, spacing_m: float = 32.0) -> np.ndarray:
     return np.array(out, dtype=np.float64).reshape(-1, 2)
 
 
+@dataclass(frozen=True)
+class _Checkpoint:
+    """The simulator's dynamic state: the UAV (a private copy), time, frame counter, KOZ and collision flags."""
+
+    episode: object
+    uav: PointMassUAV
+    t: float
+    frame_index: int
+    inside: frozenset[str]
+    colliding: bool
+
+
 class BuiltinSimulator:
-    """The default `Environment`, with `GroundTruth` and `CameraViews`: renders RGB, depth and instance ids."""
+    """The default `Environment`, with `GroundTruth`, `CameraViews` and `Rewindable`: renders RGB, depth and
+    instance ids."""
 
     def __init__(self, config: SimConfig | None = None) -> None:
         self.config = config or SimConfig()
@@ -68,6 +83,7 @@ class BuiltinSimulator:
         self._uav: PointMassUAV | None = None
         self._t = 0.0
         self._frame_index = 0
+        self._episode = object()  # a new one per reset: checkpoints of an earlier episode are refused
 
     # -- set-up -----------------------------------------------------------------------------
     def reset(self, scenario: Scenario) -> Frame:
@@ -91,6 +107,7 @@ class BuiltinSimulator:
         self._colliding = False
         self._t = 0.0
         self._frame_index = 0
+        self._episode = object()
         return self.frame()
 
     def _require(self) -> Renderer:
@@ -102,6 +119,21 @@ class BuiltinSimulator:
         self._require()
         assert self._uav is not None
         return self._uav
+
+    # -- rewinding (Rewindable) -----------------------------------------------------------------
+    def checkpoint(self) -> _Checkpoint:
+        """The dynamic state now; rendering is a function of it (the sensor noise of the frame counter)."""
+        return _Checkpoint(self._episode, copy.deepcopy(self._flying()), self._t, self._frame_index,
+                           frozenset(self._inside), self._colliding)
+
+    def restore(self, checkpoint: object) -> None:
+        """Go back to a checkpoint taken since the last reset."""
+        self._flying()
+        if not isinstance(checkpoint, _Checkpoint) or checkpoint.episode is not self._episode:
+            raise ValueError("restore: not a checkpoint of this simulator since its last reset")
+        self._uav = copy.deepcopy(checkpoint.uav)
+        self._t, self._frame_index = checkpoint.t, checkpoint.frame_index
+        self._inside, self._colliding = set(checkpoint.inside), checkpoint.colliding
 
     # -- control ----------------------------------------------------------------------------
     def command(self, command: Command) -> None:

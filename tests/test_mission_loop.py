@@ -21,8 +21,8 @@ from neusis.loop import LoopObserver, RunStart, Tick
 from neusis.observers import ObserverContext, observer
 from neusis.run_config import PRESETS, ConfigError, RunConfig, load_config
 from neusis.runner import MissionRunner
-from sim import (BuiltinSimulator, CameraSpec, CameraViews, Command, Environment, EnvironmentSettings, GroundTruth,
-                 SimConfig, StepResult, environment)
+from sim import (BuiltinSimulator, CameraSpec, CameraViews, Command, Environment, EnvironmentSettings, FlyPath,
+                 GroundTruth, Rewindable, SimConfig, StepResult, environment)
 from snac import (BELIEF_CHANGED, EOI_REPORTED, PLAN_DONE, START, AOIVisit, BoustrophedonCoverage, PlannerContext, PlanningState,
                   ReplanTriggers, StagedPlanner, planner, truncate)
 from worldmodel import AOIBeliefs
@@ -64,6 +64,26 @@ class ProtocolOnly:
 
     def close(self) -> None:
         self._sim.close()
+
+
+class CountingRewinds(BuiltinSimulator):
+    """The built-in simulator, counting the loop's checkpoints and rewinds in `LOG` (tests)."""
+
+    LOG: list[str] = []
+
+    def checkpoint(self) -> object:
+        self.LOG.append("checkpoint")
+        return super().checkpoint()
+
+    def restore(self, checkpoint: object) -> None:
+        self.LOG.append("restore")
+        super().restore(checkpoint)
+
+
+@environment("test-counting-rewinds")
+def counting_rewinds(settings: EnvironmentSettings) -> CountingRewinds:
+    """The built-in simulator, counting checkpoints and rewinds (tests)."""
+    return CountingRewinds(SimConfig(width=settings.width, height=settings.height, segmentation=settings.ground_truth))
 
 
 @environment("test-protocol-only")
@@ -133,8 +153,60 @@ WALL = ("wall_s", "frames_per_s", "component_s", "component_share")
 def test_the_protocol_only_environment_is_not_a_simulator() -> None:
     env = ProtocolOnly(EnvironmentSettings())
     assert isinstance(env, Environment)
-    assert not isinstance(env, GroundTruth) and not isinstance(env, CameraViews)
-    assert isinstance(BuiltinSimulator(), GroundTruth) and isinstance(BuiltinSimulator(), CameraViews)
+    assert not isinstance(env, GroundTruth) and not isinstance(env, CameraViews) and not isinstance(env, Rewindable)
+    sim = BuiltinSimulator()
+    assert isinstance(sim, GroundTruth) and isinstance(sim, CameraViews) and isinstance(sim, Rewindable)
+
+
+def test_a_restored_checkpoint_flies_and_renders_the_same() -> None:
+    """Step, render, rewind, step again: the same time, pose, KOZ events and pixels (the noise of the frame counter)."""
+    sim = BuiltinSimulator(SimConfig(width=96, height=72))
+    scenario = _scenario()
+    sim.reset(scenario)
+    s = scenario.mission.start
+    sim.command(FlyPath(((s.x + 40, s.y, s.z), (s.x + 40, s.y + 40, s.z)), 10.0))
+    sim.step(1.0)
+    saved = sim.checkpoint()
+    first = [(sim.step(0.5), sim.frame()) for _ in range(3)]
+    sim.restore(saved)
+    again = [(sim.step(0.5), sim.frame()) for _ in range(3)]
+    for (a, fa), (b, fb) in zip(first, again):
+        assert a == b and fa.index == fb.index and fa.t == fb.t
+        assert np.array_equal(fa.rgb, fb.rgb) and np.array_equal(fa.depth, fb.depth)
+    sim.restore(saved)  # a checkpoint restores more than once
+    assert sim.time_s == pytest.approx(1.0)
+    sim.reset(scenario)
+    with pytest.raises(ValueError, match="since its last reset"):
+        sim.restore(saved)
+    with pytest.raises(ValueError, match="not a checkpoint"):
+        sim.restore(object())
+
+
+def test_stepping_ahead_changes_nothing_but_the_wall_time(tmp_path: Path) -> None:
+    """The loop renders the next frame while the agent works and rewinds when a new plan changes that step:
+    with and without it, the same events (every frame, plan and report), metrics and report."""
+    config = RunConfig(perception="oracle", planner="test-most-likely-first", environment="test-counting-rewinds",
+                       plugins=[HERE], stop_when_all_reported=False)
+    scenario = _scenario(40.0)
+    CountingRewinds.LOG.clear()
+    a = MissionRunner(scenario, config, tmp_path / "ahead", cache_dir=str(tmp_path / "c")).run()
+    log = list(CountingRewinds.LOG)
+    off = config.model_copy(update={"step_ahead": False})
+    CountingRewinds.LOG.clear()
+    b = MissionRunner(scenario, off, tmp_path / "in-turn", cache_dir=str(tmp_path / "c")).run()
+    assert CountingRewinds.LOG == []
+    plans = [e for e in _events(tmp_path / "ahead") if e["event"] == "plan"]
+    assert a["status"] == b["status"] == "time_limit" and a["frames"] == 80
+    assert log.count("checkpoint") == a["frames"] - 1  # every tick but the last made the next one ahead
+    assert log.count("restore") == len(plans) - 1  # each new plan after the first rewound one step
+    assert len(plans) >= 3
+
+    def timeless(events: list[dict]) -> list[dict]:
+        return [{k: v for k, v in e.items() if k not in ("grid_ms", "config", "source", "attempts")}  # the cache
+                for e in events]
+    assert timeless(_events(tmp_path / "ahead")) == timeless(_events(tmp_path / "in-turn"))
+    assert {k: v for k, v in a.items() if k not in WALL} == {k: v for k, v in b.items() if k not in WALL}
+    assert (tmp_path / "ahead" / "report.json").read_text() == (tmp_path / "in-turn" / "report.json").read_text()
 
 
 @pytest.mark.slow
