@@ -2,8 +2,9 @@
 
     python benchmarks/compare_runs.py BEFORE_DIR AFTER_DIR [--ignore KEY ...] [--events]
 
-Both directories are `neusis bench --out` folders (runs/<config>/<scenario>/). Wall-clock fields
-(`wall_s`, `frames_per_s`, `component_s`, `component_share`) are ignored; `--ignore` adds more keys.
+Both directories are `neusis bench --out` folders (runs/<config>/<scenario>/). The fields that depend
+on the machine (`neusis.observers.metrics.MACHINE_KEYS`: wall time, frame rate, component times, peak
+memory) are ignored; `--ignore` adds more keys.
 `--events` also compares events.jsonl line by line (without `grid_ms`); `--common` skips runs that
 only one directory has. Prints every difference
 as `config/scenario file: path: before -> after`, then a summary; exits 1 when anything differs.
@@ -18,7 +19,9 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-WALL_CLOCK = ("wall_s", "frames_per_s", "component_s", "component_share", "grid_ms")
+from neusis.observers.metrics import MACHINE_KEYS
+
+WALL_CLOCK = (*MACHINE_KEYS, "grid_ms")  # grid_ms: the frame events' GRiD wall time
 FILES = ("metrics.json", "report.json")
 
 

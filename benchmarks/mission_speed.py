@@ -3,10 +3,11 @@
     .venv/bin/neusis bench --seeds 50000..50011 --configs benchmarks/configs/neusis-full-300s.toml --out runs/perf
     .venv/bin/python benchmarks/mission_speed.py runs/perf [--out FILE]
 
-Reads every run's `metrics.json` (`wall_s`, `frames`, `mission_time_s`, `component_s`). The shares are
-each component's seconds summed over the runs, over the summed wall time; what is left is the loop's
-own work (observers, the picture at the end, start-up). Run the bench with `--workers 1` for wall
-times that are not shared with another mission.
+Reads every run's `metrics.json` (`wall_s`, `frames`, `mission_time_s`, `component_s`, `peak_rss_mb`).
+Each component's time is its seconds summed over the runs, per frame and as a share of the summed wall
+time. When the loop steps ahead (`step_ahead`, the default) rendering runs while the sandbox worker
+runs the tools, so the shares can add up to more than 100 %; the overlap is that excess. Run the
+bench with `--workers 1` for wall times that are not shared with another mission.
 """
 
 from __future__ import annotations
@@ -40,15 +41,24 @@ def summary(metrics: list[dict[str, Any]]) -> list[str]:
     for m in metrics:
         for k, v in m.get("component_s", {}).items():
             comp[k] = comp.get(k, 0.0) + v
-    shares = ", ".join(f"{k} {100 * v / total:.1f} %" for k, v in sorted(comp.items(), key=lambda kv: -kv[1]))
+    frames = sum(m["frames"] for m in metrics)
+    shares = ", ".join(f"{k} {1000 * v / frames:.1f} ms ({100 * v / total:.1f} %)"
+                       for k, v in sorted(comp.items(), key=lambda kv: -kv[1]))
     rest = 100 * (total - sum(comp.values())) / total
+    rest_text = (f"rest (loop, observers, start-up) {rest:.1f} %" if rest >= 0 else
+                 f"overlap {-rest:.1f} % of the wall time (components running at the same time)")
     sim = [m["mission_time_s"] for m in metrics]
+    rss = [m["peak_rss_mb"] for m in metrics if m.get("peak_rss_mb")]
+    memory = (f"  peak RSS (MiB, main + sandbox worker): median {statistics.median(r['total'] for r in rss):.0f}, "
+              f"worst {max(r['total'] for r in rss):.0f} (main worst {max(r['main'] or 0 for r in rss):.0f}, "
+              f"worker worst {max(r['worker'] or 0 for r in rss):.0f})" if rss else "  peak RSS: not recorded")
     return [f"  runs {len(metrics)}, simulated {statistics.median(sim):.0f} s median ({min(sim):.0f}-{max(sim):.0f} s), "
             f"{statistics.median([m['frames'] for m in metrics]):.0f} frames median",
             f"  wall: median {statistics.median(wall):.1f} s, worst {max(wall):.1f} s, best {min(wall):.1f} s",
             f"  {statistics.median(fps):.1f} frames per second in the loop (median of metrics.json's frames_per_s; "
             f"{1000 / statistics.median(fps):.0f} ms per frame)",
-            f"  time: {shares}, rest (loop, observers, start-up) {rest:.1f} %",
+            f"  time per frame: {shares}; {rest_text}",
+            memory,
             "  per run: " + ", ".join(f"{m['scenario_seed']} {m['wall_s']:.1f} s" for m in metrics)]
 
 

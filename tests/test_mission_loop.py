@@ -18,6 +18,7 @@ from mission.maps import PriorMaps
 from mission.schema import Scenario
 from neusis.cli import main
 from neusis.loop import LoopObserver, RunStart, Tick
+from neusis.observers.metrics import MACHINE_KEYS
 from neusis.observers import ObserverContext, observer
 from neusis.run_config import PRESETS, ConfigError, RunConfig, load_config
 from neusis.runner import MissionRunner
@@ -147,7 +148,7 @@ def _events(out: Path) -> list[dict]:
     return [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
 
 
-WALL = ("wall_s", "frames_per_s", "component_s", "component_share")
+WALL = MACHINE_KEYS
 
 
 def test_the_protocol_only_environment_is_not_a_simulator() -> None:

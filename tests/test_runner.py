@@ -78,6 +78,8 @@ def test_a_run_leaves_every_file(run_dir) -> None:
     assert metrics["koz_violations"] == 0 and metrics["path_length_m"] > 30
     assert set(metrics["component_share"]) == {"render", "tools", "sandbox", "world_model", "planning"}
     assert abs(sum(metrics["component_share"].values()) - 1) < 0.01
+    rss = metrics["peak_rss_mb"]  # both processes were read before the worker stopped
+    assert 50 < rss["main"] < 8192 and 50 < rss["worker"] < 8192 and rss["total"] == round(rss["main"] + rss["worker"], 1)
     tracking = metrics["tracking"]  # every observation of every frame was scored against the true cars
     assert tracking["obs"] == sum(e["observations"] for e in events if e["event"] == "frame") > 0
     assert 0 < tracking["matched"] <= tracking["obs"] and tracking["with_id"] <= tracking["obs"]

@@ -1,0 +1,127 @@
+"""CarNet inference forms on real frames: latency per frame and agreement with eager PyTorch.
+
+    .venv/bin/python benchmarks/carnet_runtime.py [--seed 50000] [--frames 20] [--repeats 5] [--threads 1,2] [--out FILE]
+
+Frames (320x240) are rendered along the evaluation flight of one scenario and turned into the
+network's input once. Each form runs the shipped weights (`tools/weights/carnet.pt`, batch norms
+folded as at run time), interleaved frame by frame so background load hits them alike:
+  eager      the PyTorch module as `CarNetRuntime` runs it (channels-last);
+  frozen     `torch.jit.trace` + `torch.jit.freeze` of the same module (TorchScript, deprecated in
+             recent PyTorch but still shipped);
+  onnxruntime  the module exported to ONNX and run by ONNX Runtime's CPU provider, when installed.
+For each thread count (`torch.set_num_threads`, ONNX Runtime's intra-op threads) it prints the
+median and p90 milliseconds per frame, the largest difference from eager in the car logits and
+features, and how many pixels of the car mask (probability > 0.5) differ over all frames.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from mission import GeneratorRequest, generate_scenario
+from neusis.agent import make_environment
+from neusis.flights import camera_frames, flight_poses
+from neusis.provenance import recorded
+from neusis.run_config import PRESETS
+from tools.carnet.runtime import _pad8, load_runtime, network_input
+
+WEIGHTS = Path(__file__).resolve().parents[1] / "tools" / "weights" / "carnet.pt"
+Form = Callable[[torch.Tensor], tuple[np.ndarray, np.ndarray]]
+
+
+def inputs(seed: int, n: int) -> list[torch.Tensor]:
+    """The network inputs (1 x 4 x H x W, padded to a multiple of 8, channels-last) of n frames of the flight."""
+    scenario = generate_scenario(GeneratorRequest(seed=seed))
+    env = make_environment(PRESETS["neusis"])
+    env.reset(scenario)
+    frames = list(camera_frames(env, flight_poses(scenario)[:n]))
+    env.close()
+    return [_pad8(torch.from_numpy(network_input(f))[None])[0].contiguous(memory_format=torch.channels_last)
+            for f in frames]
+
+
+def forms(model: torch.nn.Module, example: torch.Tensor, threads: int) -> dict[str, Form]:
+    """Every available form of the model, each returning (logits, features) as arrays."""
+    def torch_form(m: Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]) -> Form:
+        def run(x: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+            with torch.inference_mode():
+                logits, feats = m(x)
+            return logits.numpy(), feats.numpy()
+        return run
+
+    with torch.inference_mode():
+        frozen = torch.jit.freeze(torch.jit.trace(model, example))
+    out = {"eager": torch_form(model), "frozen": torch_form(frozen)}
+    try:
+        import onnxruntime as ort
+    except ImportError:
+        print("onnxruntime is not installed: that form is skipped")
+        return out
+    buf = io.BytesIO()
+    torch.onnx.export(model, example.contiguous(), buf, input_names=["x"], output_names=["logits", "feats"],
+                      dynamic_axes={"x": {2: "h", 3: "w"}}, opset_version=17, dynamo=False)
+    options = ort.SessionOptions()
+    options.intra_op_num_threads, options.inter_op_num_threads = threads, 1
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")  # spinning threads would slow the others
+    session = ort.InferenceSession(buf.getvalue(), options, providers=["CPUExecutionProvider"])
+
+    def run_ort(x: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+        logits, feats = session.run(None, {"x": x.contiguous().numpy()})
+        return logits, feats
+    out["onnxruntime"] = run_ort
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seed", type=int, default=50000)
+    ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--repeats", type=int, default=5, help="passes over the frames")
+    ap.add_argument("--threads", default="1,2", help="comma list of thread counts")
+    ap.add_argument("--out", type=Path, help="also write what is printed to this results file, with date, machine and command")
+    args = ap.parse_args()
+    with recorded(args.out, "CarNet inference forms"):
+        run(args)
+
+
+def run(args: argparse.Namespace) -> None:
+    """Measure and print."""
+    xs = inputs(args.seed, args.frames)
+    model = load_runtime(WEIGHTS).model
+    print(f"CarNet forms: seed {args.seed}, {len(xs)} frames, input {tuple(xs[0].shape)}, {args.repeats} passes, "
+          f"torch {torch.__version__}")
+    for threads in (int(t) for t in args.threads.split(",")):
+        torch.set_num_threads(threads)
+        available = forms(model, xs[0], threads)
+        ref = [available["eager"](x) for x in xs]
+        times: dict[str, list[float]] = {k: [] for k in available}
+        for name, f in available.items():  # warm-up
+            for x in xs[:3]:
+                f(x)
+        for _ in range(args.repeats):
+            for x in xs:
+                for name, f in available.items():
+                    t0 = time.perf_counter()
+                    f(x)
+                    times[name].append(time.perf_counter() - t0)
+        for name, f in available.items():
+            outs = [f(x) for x in xs]
+            d_logit = max(float(np.abs(o[0] - r[0]).max()) for o, r in zip(outs, ref))
+            d_feat = max(float(np.abs(o[1] - r[1]).max()) for o, r in zip(outs, ref))
+            flips = sum(int(((o[0] > 0) != (r[0] > 0)).sum()) for o, r in zip(outs, ref))
+            t = sorted(times[name])
+            print(f"threads {threads}  {name:12} median {statistics.median(t) * 1e3:6.1f} ms  "
+                  f"p90 {t[int(0.9 * len(t))] * 1e3:6.1f} ms  max |d logit| {d_logit:.1e}  max |d feature| {d_feat:.1e}  "
+                  f"mask pixels changed {flips} of {sum(r[0].size for r in ref)}")
+
+
+if __name__ == "__main__":
+    main()
