@@ -8,7 +8,8 @@ folded as at run time), interleaved frame by frame so background load hits them 
   eager      the PyTorch module as `CarNetRuntime` runs it (channels-last);
   frozen     `torch.jit.trace` + `torch.jit.freeze` of the same module (TorchScript, deprecated in
              recent PyTorch but still shipped);
-  onnxruntime  the module exported to ONNX and run by ONNX Runtime's CPU provider, when installed.
+  onnxruntime  the module exported to ONNX and run by ONNX Runtime's CPU provider, when `onnx` and
+             `onnxruntime` are installed (they are not dependencies of the project).
 For each thread count (`torch.set_num_threads`, ONNX Runtime's intra-op threads) it prints the
 median and p90 milliseconds per frame, the largest difference from eager in the car logits and
 features, and how many pixels of the car mask (probability > 0.5) differ over all frames.
@@ -61,9 +62,10 @@ def forms(model: torch.nn.Module, example: torch.Tensor, threads: int) -> dict[s
         frozen = torch.jit.freeze(torch.jit.trace(model, example))
     out = {"eager": torch_form(model), "frozen": torch_form(frozen)}
     try:
+        import onnx  # noqa: F401 - torch.onnx.export writes through it
         import onnxruntime as ort
-    except ImportError:
-        print("onnxruntime is not installed: that form is skipped")
+    except ImportError as exc:
+        print(f"ONNX Runtime form skipped: {exc.name} is not installed (pip install onnx onnxruntime)")
         return out
     buf = io.BytesIO()
     torch.onnx.export(model, example.contiguous(), buf, input_names=["x"], output_names=["logits", "feats"],
