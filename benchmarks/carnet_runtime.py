@@ -1,6 +1,7 @@
 """CarNet inference forms on real frames: latency per frame and agreement with eager PyTorch.
 
-    .venv/bin/python benchmarks/carnet_runtime.py [--seed 50000] [--frames 20] [--repeats 5] [--threads 1,2] [--out FILE]
+    .venv/bin/python benchmarks/carnet_runtime.py [--seed 50000] [--frames 20] [--repeats 5] [--threads 1,2]
+        [--widths 16,24,32,48/12,16,24,32 ...] [--out FILE]
 
 Frames (320x240) are rendered along the evaluation flight of one scenario and turned into the
 network's input once. Each form runs the shipped weights (`tools/weights/carnet.pt`, batch norms
@@ -13,6 +14,10 @@ folded as at run time), interleaved frame by frame so background load hits them 
 For each thread count (`torch.set_num_threads`, ONNX Runtime's intra-op threads) it prints the
 median and p90 milliseconds per frame, the largest difference from eager in the car logits and
 features, and how many pixels of the car mask (probability > 0.5) differ over all frames.
+
+`--widths A/B/...` times other channel widths instead (eager, in the run-time form, randomly
+initialised: the time does not depend on the weights), with their multiply-accumulates per frame, so
+that a narrower network can be chosen before it is trained.
 """
 
 from __future__ import annotations
@@ -32,9 +37,11 @@ from neusis.agent import make_environment
 from neusis.flights import camera_frames, flight_poses
 from neusis.provenance import recorded
 from neusis.run_config import PRESETS
-from tools.carnet.runtime import _pad8, load_runtime, network_input
+from tools.carnet.model import CarNet
+from tools.carnet.runtime import _pad8, load_runtime, network_input, prepare_for_inference
+from tools.toolkit import CARNET_WEIGHTS, weights_file
 
-WEIGHTS = Path(__file__).resolve().parents[1] / "tools" / "weights" / "carnet.pt"
+WEIGHTS = weights_file(CARNET_WEIGHTS)
 Form = Callable[[torch.Tensor], tuple[np.ndarray, np.ndarray]]
 
 
@@ -88,10 +95,59 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=20)
     ap.add_argument("--repeats", type=int, default=5, help="passes over the frames")
     ap.add_argument("--threads", default="1,2", help="comma list of thread counts")
+    ap.add_argument("--widths", help="slash-separated channel widths to time instead, e.g. 16,24,32,48/12,16,24,32")
     ap.add_argument("--out", type=Path, help="also write what is printed to this results file, with date, machine and command")
     args = ap.parse_args()
-    with recorded(args.out, "CarNet inference forms"):
-        run(args)
+    if args.widths:
+        candidates = [tuple(int(v) for v in w.split(",")) for w in args.widths.split("/")]
+        with recorded(args.out, "CarNet channel widths"):
+            run_widths(args, candidates)  # type: ignore[arg-type]
+    else:
+        with recorded(args.out, "CarNet inference forms"):
+            run(args)
+
+
+def macs(model: torch.nn.Module, x: torch.Tensor) -> int:
+    """Multiply-accumulates of the convolutions for one input."""
+    total = 0
+
+    def count(mod: torch.nn.Module, _inp: object, out: torch.Tensor) -> None:
+        nonlocal total
+        assert isinstance(mod, torch.nn.Conv2d)
+        total += out.numel() * (mod.in_channels // mod.groups) * mod.kernel_size[0] * mod.kernel_size[1]
+
+    hooks = [m.register_forward_hook(count) for m in model.modules() if isinstance(m, torch.nn.Conv2d)]
+    with torch.inference_mode():
+        model(x)
+    for h in hooks:
+        h.remove()
+    return total
+
+
+def run_widths(args: argparse.Namespace, candidates: list[tuple[int, int, int, int]]) -> None:
+    """Time each width in the run-time form, interleaved frame by frame."""
+    xs = inputs(args.seed, args.frames)
+    torch.manual_seed(0)
+    models = {w: prepare_for_inference(CarNet(w)) for w in candidates}
+    print(f"CarNet widths: seed {args.seed}, {len(xs)} frames, input {tuple(xs[0].shape)}, {args.repeats} passes, "
+          f"torch {torch.__version__}, eager channels-last with batch norms folded")
+    for threads in (int(t) for t in args.threads.split(",")):
+        torch.set_num_threads(threads)
+        times: dict[tuple[int, int, int, int], list[float]] = {w: [] for w in candidates}
+        with torch.inference_mode():
+            for m in models.values():
+                for x in xs[:3]:
+                    m(x)
+            for _ in range(args.repeats):
+                for x in xs:
+                    for w, m in models.items():
+                        t0 = time.perf_counter()
+                        m(x)
+                        times[w].append(time.perf_counter() - t0)
+        for w, m in models.items():
+            t = sorted(times[w])
+            print(f"threads {threads}  widths {','.join(map(str, w)):14} {macs(m, xs[0]) / 1e9:5.2f} GMAC  "
+                  f"median {statistics.median(t) * 1e3:6.1f} ms  p90 {t[int(0.9 * len(t))] * 1e3:6.1f} ms")
 
 
 def run(args: argparse.Namespace) -> None:

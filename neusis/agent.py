@@ -101,7 +101,7 @@ def make_world_model(config: RunConfig, scenario: Scenario, env: Environment,
     wm = config.worldmodel
     colour, car_type = attribute_models(config.perception, scenario.world.weather, scenario.world.time_of_day,
                                         config.confusion, config.tool_config().backends, wm.colour_accuracy,
-                                        wm.type_accuracy)
+                                        wm.type_accuracy, config.calibration_files())
     return WorldModel(scenario.mission, WorldKnowledge.from_scenario(scenario, env.prior_maps()), wm,
                       colour_model=colour, type_model=car_type, descriptions=descriptions)
 

@@ -18,9 +18,10 @@ A detection is a true positive when its 3D point is within `MATCH_RADIUS_M` of a
 centre (greedy nearest first, one detection per car); a detection matched to a visible car below
 the pixel threshold is ignored (neither true nor false positive); the rest are false positives.
 
-The configurations are the run presets (`neusis.run_config.PRESETS`): each is evaluated with its
-`tool_config()`. One whose backends, modules, weights or checkpoints are not available is skipped
-with a note.
+The configurations are run presets (`neusis.run_config.PRESETS`) or configuration files (as
+`neusis run --config` takes them, e.g. other CarNet weights in `tools.options`): each is evaluated
+with its `tool_config()`, under its name. One whose backends, modules, weights or checkpoints are
+not available is skipped with a note.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ from sim import BuiltinSimulator, GroundTruth, SimConfig
 from tools.foundation import CheckpointError, ProbeError
 from tools.carnet.runtime import WeightsError
 from tools.registry import Registry, RegistryError
-from tools.toolkit import ToolConfig, Toolkit, ToolResources
+from tools.toolkit import ToolConfig, Toolkit, ToolResources, calibration_beside
 from tools.types import Detection, Mask, Point3D
 
 from .agent import truth_resources
@@ -58,7 +59,7 @@ from .arguments import (DEFAULT_CONDITIONS, TIMES_OF_DAY, WEATHERS, choices, con
                         parse_seeds, parse_size, positive)
 from .flights import FRAME_INTERVAL_S, LANE_SPACING_M, SPEED_MPS, STEP_M, flight_poses, select_frames
 from .provenance import collect
-from .run_config import PRESETS
+from .run_config import PRESETS, ConfigError, RunConfig, load_config
 
 FORMAT = "neusis-perception-eval/1"
 
@@ -333,17 +334,30 @@ def _log(stream: TextIO | None, text: str) -> None:
         print(text, file=stream, flush=True)
 
 
+def run_configs(specs: Sequence[str]) -> dict[str, RunConfig]:
+    """Presets or configuration files by their names (EvalError for an unknown or invalid one, or a name twice)."""
+    out: dict[str, RunConfig] = {}
+    for spec in specs:
+        try:
+            rc = load_config(spec)
+        except ConfigError as exc:
+            raise EvalError(str(exc)) from None
+        if rc.name in out:
+            raise EvalError(f"two configurations are named {rc.name!r}: give each file its own `name`")
+        out[rc.name] = rc
+    return out
+
+
 def available_configs(names: Sequence[str], registry: Registry | None = None,
                       checkpoint_dir: Path | None = None) -> tuple[dict[str, ToolConfig], dict[str, str]]:
-    """The named presets whose backends exist and load, and a reason for each one skipped."""
-    unknown = [n for n in names if n not in PRESETS]
-    if unknown:
-        raise EvalError(f"unknown configuration(s) {', '.join(unknown)}; presets: {', '.join(PRESETS)}")
+    """The presets or configuration files whose backends exist and load (by configuration name), and a reason for
+    each one skipped."""
+    configs = run_configs(names)
     base = registry or Registry.discover()
     ok: dict[str, ToolConfig] = {}
     skipped: dict[str, str] = {}
-    for n in names:
-        cfg = PRESETS[n].tool_config()
+    for n, rc in configs.items():
+        cfg = rc.tool_config()
         try:
             reg = Registry.discover(extra=cfg.modules) if cfg.modules else base
         except RegistryError as exc:
@@ -384,6 +398,7 @@ def evaluate(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], frames
         raise EvalError(f"--frame-interval must be a positive number of seconds, got {frame_interval_s}")
     step_m = SPEED_MPS * frame_interval_s
     registry = Registry.discover()
+    described = run_configs(names)
     chosen, skipped = available_configs(names, registry, checkpoint_dir)
     for n, why in skipped.items():
         _log(progress, f"perception eval: skipping configuration '{n}': {why}")
@@ -434,7 +449,7 @@ def evaluate(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], frames
             "range_bands_m": [b[0] for b in RANGE_BANDS], "visibility_split": VISIBILITY_SPLIT,
             "colours": list(CAR_COLORS), "types": list(CAR_TYPES), "frames_rendered": n_frames,
         },
-        "configs": {n: {"description": PRESETS[n].description, "backends": choice.get(n, {}),
+        "configs": {n: {"description": described[n].description, "backends": choice.get(n, {}),
                         "options": chosen[n].options} for n in chosen},
         "skipped": skipped,
         "results": results,
@@ -646,7 +661,8 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.Argument
     p.add_argument("--window", type=positive, default=10,
                    help="consecutive frames per window; the tracker restarts at each window (default 10)")
     p.add_argument("--configs", type=names, default=None,
-                   help=f"comma list of run presets (default {', '.join(DEFAULT_CONFIGS)}; all: {', '.join(PRESETS)})")
+                   help=f"comma list of run presets or configuration files (default {', '.join(DEFAULT_CONFIGS)}; "
+                        f"presets: {', '.join(PRESETS)})")
     p.add_argument("--size", type=parse_size, default=(320, 240), help="frame size WIDTHxHEIGHT (default 320x240)")
     p.add_argument("--frame-interval", type=float, default=FRAME_INTERVAL_S, metavar="SECONDS",
                    help=f"seconds of flight at {SPEED_MPS:g} m/s between frames (default {FRAME_INTERVAL_S:g}: "
@@ -711,11 +727,11 @@ def fit_confusion(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], f
     if not (math.isfinite(frame_interval_s) and frame_interval_s > 0):
         raise EvalError(f"--frame-interval must be a positive number of seconds, got {frame_interval_s}")
     registry = Registry.discover()
+    preset = next(iter(run_configs([config]).values()))
     chosen, skipped = available_configs([config], registry)
     if not chosen:
-        raise EvalError(f"configuration {config!r} cannot run: {skipped.get(config)}")
-    cfg = chosen[config]
-    preset = PRESETS[config]
+        raise EvalError(f"configuration {config!r} cannot run: {skipped.get(preset.name)}")
+    cfg = chosen[preset.name]
     sim_config = SimConfig(width=size[0], height=size[1], segmentation=True, render_threads=render_threads)
     pitch = math.radians(sim_config.gimbal_pitch_deg)
     cond_names = [f"{w}/{t}" for w, t in conditions]
@@ -728,7 +744,7 @@ def fit_confusion(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], f
             poses = flight_poses(scenario, SPEED_MPS * frame_interval_s, pitch)
             windows = select_frames(len(poses), frames, window)
             local, _, _ = _evaluate_flight(scenario, poses, windows, chosen, registry, sim_config, None, localise=False)
-            recs = [g for g in local[config].gt if g.tp]
+            recs = [g for g in local[preset.name].gt if g.tp]
             records[cond] += [(seed, g) for g in recs]
             n_frames += sum(map(len, windows))
             _log(progress, f"fit-confusion: seed {seed} {cond}: {sum(map(len, windows))} frames, {len(recs)} "
@@ -783,9 +799,11 @@ def fit_confusion(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], f
             d["matrix"] = (m / m.sum(axis=1, keepdims=True)).tolist()
     backends = dict(cfg.backends)
     weights = None
-    wfile = Path(str(cfg.options.get("classify_object_attributes/neural", {}).get("weights", "carnet.pt")))
-    wpath = wfile if wfile.is_absolute() else ToolResources().weights_dir / wfile
-    if backends.get("classify_object_attributes") == "neural" and wpath.is_file():
+    try:
+        wpath = preset.classifier_weights()
+    except ConfigError as exc:
+        raise EvalError(str(exc)) from None
+    if wpath is not None and wpath.is_file():
         weights = {"file": wpath.name, "sha256": file_sha256(wpath)}
     return {
         "format": CONFUSION_FORMAT,
@@ -826,8 +844,6 @@ def format_confusion_summary(doc: dict[str, Any]) -> str:
 
 def add_fit_confusion_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add the `fit-confusion` subcommand (for `neusis perception fit-confusion`)."""
-    from worldmodel.calibration import CALIBRATIONS
-
     p = subparsers.add_parser(
         "fit-confusion", help="measure a perception's colour/type confusion per condition on training seeds",
         description="Run a configuration's chain (default the neusis preset: CarNet) on frames of TRAINING seeds "
@@ -842,7 +858,8 @@ def add_fit_confusion_parser(subparsers: argparse._SubParsersAction) -> argparse
                    help="WEATHER/TIME list (default every weather x every time of day)")
     p.add_argument("--frames", type=positive, default=20, help="frames per seed and condition (default 20)")
     p.add_argument("--window", type=positive, default=20, help="consecutive frames per window (default 20)")
-    p.add_argument("--config", default="neusis", help="run preset whose perception is measured (default neusis)")
+    p.add_argument("--config", default="neusis", help="run preset or configuration file whose perception is "
+                                                      "measured (default neusis)")
     p.add_argument("--frame-interval", type=float, default=FIT_FRAME_INTERVAL_S, metavar="SECONDS",
                    help=f"seconds between frames (default {FIT_FRAME_INTERVAL_S:g}, the mission camera)")
     p.add_argument("--size", type=parse_size, default=(320, 240), help="frame size WIDTHxHEIGHT (default 320x240)")
@@ -850,8 +867,10 @@ def add_fit_confusion_parser(subparsers: argparse._SubParsersAction) -> argparse
     p.add_argument("--strength", type=float, default=20.0,
                    help="pseudo-looks per row pulling a condition toward the pooled matrix (default 20)")
     p.add_argument("--render-threads", type=positive, default=2, help="renderer threads (default 2)")
-    p.add_argument("--out", type=Path, default=CALIBRATIONS["default"],
-                   help="the file to write (default tools/weights/carnet.confusion.json)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="the file to write (default: beside the CarNet weights the configuration's classifiers "
+                        "load, NAME.confusion.json, where runs look for it: tools/weights/carnet.confusion.json "
+                        "for the neusis preset)")
     p.set_defaults(func=cmd_fit_confusion)
     return p
 
@@ -862,6 +881,17 @@ def cmd_fit_confusion(args: argparse.Namespace) -> int:
     seeds = list(args.seeds)
     seed_txt = (f"{seeds[0]}..{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1))
                 else ",".join(map(str, seeds)))
+    if args.out is None:
+        try:
+            weights = next(iter(run_configs([args.config]).values())).classifier_weights()
+        except (EvalError, ConfigError) as exc:
+            print(f"neusis: error: {exc}", file=sys.stderr)
+            return 2
+        if weights is None:
+            print(f"neusis: error: configuration {args.config!r} classifies with no CarNet weights: say where the "
+                  "calibration goes with --out", file=sys.stderr)
+            return 2
+        args.out = calibration_beside(weights)
     command = (f"neusis perception fit-confusion --seeds {seed_txt} --frames {args.frames} --window {args.window} "
                f"--config {args.config} --frame-interval {args.frame_interval:g} --size {args.size[0]}x{args.size[1]} "
                f"--pseudo {args.pseudo:g} --strength {args.strength:g}"

@@ -33,7 +33,7 @@ from mission.io import atomic_write, atomic_write_text
 from sim import BuiltinSimulator, SimConfig
 from tools.carnet.model import CarNet
 from tools.carnet.runtime import PROBE_LABELS, WEIGHTS_FORMAT, CarNetRuntime, network_input
-from tools.toolkit import WEIGHTS_DIR
+from tools.toolkit import CARNET_WEIGHTS, WEIGHTS_DIR
 
 from .arguments import DEFAULT_CONDITIONS as CONDITIONS
 from .flights import flight_poses
@@ -60,6 +60,8 @@ class TrainSettings:
         if bad:
             raise ValueError(f"training seeds must be below {TRAINING_SEEDS.stop} (evaluation seeds are "
                              f"{TRAINING_SEEDS.stop}-59999); got {bad[:5]}")
+        if len(self.widths) != 4 or min(self.widths) < 1:
+            raise ValueError(f"widths must be four positive channel counts such as 16,24,32,48, got {self.widths}")
 
 
 @dataclass
@@ -288,6 +290,14 @@ def _seed_range(text: str) -> tuple[int, ...]:
     return tuple(int(v) for v in text.split(","))
 
 
+def _widths(text: str) -> tuple[int, int, int, int]:
+    """Channel widths from "16,24,32,48" (TrainSettings checks there are four, all positive)."""
+    try:
+        return tuple(int(v) for v in text.split(","))  # type: ignore[return-value]
+    except ValueError:
+        raise ValueError(f"--widths takes comma-separated integers such as 16,24,32,48, got {text!r}") from None
+
+
 def add_train_parser(sub: argparse._SubParsersAction) -> None:
     """Add `perception` to `neusis train`."""
     p = sub.add_parser("perception", help="train CarNet and its colour/type probes in the simulator",
@@ -297,14 +307,16 @@ def add_train_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--frames-per-seed", type=int, default=d.frames_per_seed)
     p.add_argument("--steps", type=int, default=d.steps)
     p.add_argument("--batch", type=int, default=d.batch)
-    p.add_argument("--out", default=str(WEIGHTS_DIR / "carnet.pt"), help="weights file to write")
+    p.add_argument("--widths", default=",".join(map(str, d.widths)),
+                   help="CarNet's channel widths at full, 1/2, 1/4 and 1/8 resolution (four positive integers)")
+    p.add_argument("--out", default=str(WEIGHTS_DIR / CARNET_WEIGHTS), help="weights file to write")
     p.set_defaults(func=cmd_train)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
     try:
         s = TrainSettings(seeds=_seed_range(args.seeds), frames_per_seed=args.frames_per_seed, steps=args.steps,
-                          batch=args.batch)
+                          batch=args.batch, widths=_widths(args.widths))
     except ValueError as exc:
         print(f"neusis: error: {exc}", file=sys.stderr)
         return 2

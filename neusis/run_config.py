@@ -23,8 +23,9 @@ from mission.plugins import PluginError
 from reasoner.clients import LLMSettings
 from reasoner.sandbox import SandboxConfig
 from tools.backends.oracle import OracleOptions
-from tools.toolkit import ToolConfig
+from tools.toolkit import CARNET_WEIGHTS, ToolConfig, calibration_beside, weights_file
 from worldmodel import WorldModelConfig
+from worldmodel.calibration import CALIBRATIONS
 
 Perception = Literal["default", "weak", "oracle", "foundation"]
 
@@ -131,6 +132,28 @@ class RunConfig(BaseModel):
         b["project_to_3d"] = self.projection
         return ToolConfig(backends={**b, **self.tools.backends}, options={**options, **self.tools.options},
                           modules=list(self.tools.modules))
+
+    def classifier_weights(self) -> Path | None:
+        """The CarNet weights the colour and type classifiers load (None when neither is `neural`).
+
+        Raises ConfigError when they load different weights (one calibration file measures both)."""
+        cfg = self.tool_config()
+        weights = {weights_file(str(cfg.options.get(f"{t}/neural", {}).get("weights", CARNET_WEIGHTS)))
+                   for t in ("classify_object_attributes", "classify_object_types") if cfg.backends.get(t) == "neural"}
+        if len(weights) > 1:
+            raise ConfigError(f"{self.name}: the colour and type classifiers load different CarNet weights "
+                              f"({', '.join(sorted(map(str, weights)))}); one calibration file measures both")
+        return weights.pop() if weights else None
+
+    def calibration_files(self) -> dict[str, Path]:
+        """The measured attribute calibration of each perception, for `worldmodel.calibration.attribute_models`:
+        `CALIBRATIONS`, but classifiers on other CarNet weights than the shipped ones use the file beside those
+        (`NAME.confusion.json`)."""
+        files = dict(CALIBRATIONS)
+        weights = self.classifier_weights()
+        if weights is not None and weights != weights_file(CARNET_WEIGHTS):
+            files[self.perception] = calibration_beside(weights)
+        return files
 
 
 def _preset(name: str, description: str, mode: str | None = None, **fields: object) -> RunConfig:

@@ -59,8 +59,10 @@ class Stream:
     maps: Any
     seconds: float
     perception: str = "default"
-    """The recording configuration's perception and tool backends (which attribute models replay uses)."""
+    """The recording configuration's perception, tool backends and calibration files (which attribute models
+    replay uses; streams saved before calibrations were recorded use the shipped ones)."""
     backends: dict[str, str] | None = None
+    calibrations: dict[str, Path] | None = None
 
     def save(self, path: Path) -> None:
         atomic_write(path, lambda fh: pickle.dump({"format": STREAM_FORMAT, "stream": self}, fh,
@@ -99,7 +101,7 @@ def record(seed: int, weather: str, time_of_day: str, frames: int | None = None,
     finally:
         env.close()
     s = Stream(scenario, f"{weather}/{time_of_day}", out, cells, maps, time.perf_counter() - t0,
-               config.perception, dict(config.tool_config().backends))
+               config.perception, dict(config.tool_config().backends), config.calibration_files())
     if log:
         n_obs = sum(len(f.observations) for f in out)
         print(f"worldmodel eval: recorded seed {seed} {s.condition}: {len(out)} frames, {n_obs} observations "
@@ -115,7 +117,7 @@ def replay(stream: Stream, config: WorldModelConfig,
     `generic` (`worldmodel.calibration.attribute_models`, as `neusis.agent.make_world_model`)."""
     w = stream.scenario.world
     colour, car_type = attribute_models(stream.perception, w.weather, w.time_of_day, confusion, stream.backends,
-                                        config.colour_accuracy, config.type_accuracy)
+                                        config.colour_accuracy, config.type_accuracy, stream.calibrations)
     wm = WorldModel(stream.scenario.mission, WorldKnowledge.from_scenario(stream.scenario, stream.maps), config,
                     colour_model=colour, type_model=car_type)
     for fo, cells in zip(stream.frames, stream.coverage):

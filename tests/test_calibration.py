@@ -244,3 +244,45 @@ def test_the_shipped_calibration_covers_every_condition_on_training_seeds():
         assert 0.0 <= cal.rho[a] <= 1.0
         for c in doc["attributes"][a]["conditions"].values():
             assert np.array(c["counts"]).sum() == c["n"]
+
+
+def test_other_carnet_weights_bring_their_own_calibration(tmp_path, monkeypatch):
+    from neusis.run_config import ConfigError, RunConfig
+    from tools import ToolConfig
+
+    shipped = PRESETS["neusis"].calibration_files()
+    assert shipped["default"] == calibration.CALIBRATIONS["default"]
+    narrow = tmp_path / "narrow.pt"
+    opts = {f"{t}/neural": {"weights": str(narrow)} for t in ("classify_object_attributes", "classify_object_types")}
+    cfg = RunConfig(name="narrow", tools=ToolConfig(options=opts))
+    assert cfg.classifier_weights() == narrow
+    assert cfg.calibration_files()["default"] == tmp_path / "narrow.confusion.json"
+    with pytest.raises(CalibrationError, match="narrow.confusion.json"):  # the shipped file is not used for them
+        attribute_models("default", "fog", "dusk", calibrations=cfg.calibration_files())
+    _write(tmp_path / "narrow.confusion.json", rho_colour=0.33)
+    assert attribute_models("default", "fog", "dusk", calibrations=cfg.calibration_files())[0].rho == 0.33
+    mixed = RunConfig(name="mixed", tools=ToolConfig(options={"classify_object_types/neural": {"weights": str(narrow)}}))
+    with pytest.raises(ConfigError, match="different CarNet weights"):
+        mixed.calibration_files()
+    assert PRESETS["weak-wm"].classifier_weights() is None
+
+
+def test_fit_confusion_writes_beside_the_weights_it_measures(tmp_path, monkeypatch, capsys):
+    import argparse
+
+    from neusis import perception_eval as pe
+
+    p = argparse.ArgumentParser()
+    pe.add_fit_confusion_parser(p.add_subparsers(dest="action", required=True))
+    monkeypatch.setattr(pe, "fit_confusion", lambda *a, **k: {"command": k["command"]})
+    monkeypatch.setattr(pe, "format_confusion_summary", lambda doc: "")
+    conf = tmp_path / "narrow.toml"
+    conf.write_text(f'preset = "neusis"\n[tools.options."classify_object_attributes/neural"]\n'
+                    f'weights = "{tmp_path / "narrow.pt"}"\n[tools.options."classify_object_types/neural"]\n'
+                    f'weights = "{tmp_path / "narrow.pt"}"\n')
+    args = p.parse_args(["fit-confusion", "--config", str(conf)])
+    assert args.func(args) == 0
+    written = tmp_path / "narrow.confusion.json"
+    assert json.loads(written.read_text())["command"].endswith(f"--out {written}")
+    args = p.parse_args(["fit-confusion", "--config", "weak-wm"])
+    assert args.func(args) == 2 and "--out" in capsys.readouterr().err

@@ -79,3 +79,17 @@ def test_network_input_and_shapes(frame) -> None:
     assert 0.0 <= x.min() and x.max() <= 1.0
     logits, feats = CarNet()(torch.from_numpy(x)[None])
     assert logits.shape == (1, 1, 120, 160) and feats.shape[1] == CarNet().feature_dim
+
+
+def test_train_command_takes_the_network_widths(tmp_path: Path, capsys) -> None:
+    from neusis.cli import main
+
+    out = tmp_path / "narrow.pt"
+    assert main(["train", "perception", "--seeds", "11", "--frames-per-seed", "1", "--steps", "2", "--batch", "1",
+                 "--widths", "8,8,12,16", "--out", str(out)]) == 0
+    rt = load_runtime(out)
+    assert rt.model.widths == (8, 8, 12, 16) and rt.feature_mean.shape == (8 + 12 + 16,)
+    for bad in ("8,8,12", "8,0,12,16", "8,x,12,16"):
+        assert main(["train", "perception", "--widths", bad, "--out", str(tmp_path / "bad.pt")]) == 2
+        assert "widths" in capsys.readouterr().err
+    assert not (tmp_path / "bad.pt").exists()

@@ -60,6 +60,21 @@ def test_unregistered_backends_are_skipped_with_a_note(monkeypatch) -> None:
     assert "find/no-such-backend" in skipped["mine"] and "no_such_module_xyz" in skipped["plugin"]
 
 
+def test_configuration_files_are_evaluated_under_their_names(tmp_path, capsys) -> None:
+    narrow = tmp_path / "narrow.toml"
+    narrow.write_text('preset = "oracle"\ndescription = "the oracle again"\n')
+    ok, skipped = pe.available_configs(["oracle", str(narrow)])
+    assert list(ok) == ["oracle", "narrow"] and not skipped
+    assert pe.run_configs([str(narrow)])["narrow"].description == "the oracle again"
+    twin = tmp_path / "twin.toml"
+    twin.write_text('preset = "oracle"\nname = "oracle"\n')
+    with pytest.raises(pe.EvalError, match="two configurations are named 'oracle'"):
+        pe.available_configs(["oracle", str(twin)])
+    args = parser().parse_args(["eval", "--configs", str(tmp_path / "missing.toml")])
+    assert args.func(args) == 2
+    assert "no such configuration file" in capsys.readouterr().err
+
+
 # ----------------------------------------------------------------------------------------------- matching, tracking
 
 def _car(seg_id: int, xyz: tuple[float, float, float], pixels: int = 100) -> pe.VisibleCar:

@@ -14,6 +14,19 @@ from .registry import BackendSpec, Registry, RegistryError
 
 #: Where the shipped perception weights live.
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+#: The shipped CarNet weights (a file name in WEIGHTS_DIR).
+CARNET_WEIGHTS = "carnet.pt"
+
+
+def weights_file(name: str, weights_dir: Path = WEIGHTS_DIR) -> Path:
+    """A weights option as a path: a file name in `weights_dir`, or an absolute path as given."""
+    path = Path(name)
+    return path if path.is_absolute() else weights_dir / path
+
+
+def calibration_beside(weights: Path) -> Path:
+    """The attribute calibration that belongs to a weights file: beside it, `NAME.confusion.json`."""
+    return weights.with_suffix(".confusion.json")
 
 
 @dataclass(frozen=True)

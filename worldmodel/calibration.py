@@ -44,6 +44,7 @@ from typing import Any, Literal
 import numpy as np
 
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
+from tools.toolkit import CARNET_WEIGHTS, WEIGHTS_DIR, calibration_beside
 
 from .attributes import ConfusionModel, default_colour_model, default_type_model
 
@@ -53,9 +54,9 @@ LABELS: dict[str, tuple[str, ...]] = {"colour": tuple(CAR_COLORS), "type": tuple
 #: The classifier tools an attribute comes from.
 TOOLS = {"colour": "classify_object_attributes", "type": "classify_object_types"}
 
-_REPO = Path(__file__).resolve().parents[1]
-#: The measured calibration of each perception that has one (perception name -> file).
-CALIBRATIONS: dict[str, Path] = {"default": _REPO / "tools" / "weights" / "carnet.confusion.json"}
+#: The measured calibration of each perception that has one, with its shipped weights (perception name -> file);
+#: a run whose classifiers load other weights uses the file beside those (`RunConfig.calibration_files`).
+CALIBRATIONS: dict[str, Path] = {"default": calibration_beside(WEIGHTS_DIR / CARNET_WEIGHTS)}
 #: How a calibration file is made (named in the error for a missing or invalid one).
 FIT_COMMAND = "neusis perception fit-confusion --seeds 1000..1003 --out tools/weights/carnet.confusion.json"
 

@@ -7,8 +7,6 @@ linear probing). The network runs once per frame; the backends of a Toolkit shar
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -16,11 +14,11 @@ from mission.frame import Frame
 
 from ..carnet.runtime import CarNetRuntime, load_runtime
 from ..registry import backend
-from ..toolkit import ToolResources
+from ..toolkit import CARNET_WEIGHTS, ToolResources, weights_file
 from ..types import Detection, Mask, ScoredLabels
 from .classical import CAR_WORDS
 
-DEFAULT_WEIGHTS = "carnet.pt"
+DEFAULT_WEIGHTS = CARNET_WEIGHTS
 
 
 class NeuralOptions(BaseModel):
@@ -36,7 +34,7 @@ class NeuralOptions(BaseModel):
 class _Neural:
     def __init__(self, options: NeuralOptions | None, resources: ToolResources) -> None:
         o = options or NeuralOptions()
-        path = Path(o.weights) if Path(o.weights).is_absolute() else resources.weights_dir / o.weights
+        path = weights_file(o.weights, resources.weights_dir)
         key = f"carnet:{path}:{o.threshold}:{o.min_pixels}"
         if key not in resources.shared:
             rt = load_runtime(path, resources.device)

@@ -39,6 +39,14 @@ def _pad8(x: torch.Tensor) -> tuple[torch.Tensor, int, int]:
     return (F.pad(x, (0, pw, 0, ph)) if ph or pw else x), h, w
 
 
+def prepare_for_inference(model: CarNet, device: str = "cpu") -> CarNet:
+    """Put the network in its run-time form, in place: eval mode, batch norms folded, channels-last."""
+    model.eval()
+    for name in ("enc0", "enc1", "enc2", "enc3", "dec2", "dec1", "dec0"):
+        fuse_modules(getattr(model, name), [["0", "1", "2"], ["3", "4", "5"]], inplace=True)
+    return model.to(device=device, memory_format=torch.channels_last)
+
+
 @dataclass(frozen=True, eq=False)
 class Instance:
     """One car found by CarNet: its mask, box, score and pooled features."""
@@ -72,10 +80,7 @@ class CarNetRuntime:
                                f"expected {WEIGHTS_FORMAT!r})")
         self.model = CarNet(tuple(state["widths"]))  # type: ignore[arg-type]
         self.model.load_state_dict({k: v.float() for k, v in state["model"].items()})
-        self.model.eval()
-        for name in ("enc0", "enc1", "enc2", "enc3", "dec2", "dec1", "dec0"):  # fold batch norms: faster
-            fuse_modules(getattr(self.model, name), [["0", "1", "2"], ["3", "4", "5"]], inplace=True)
-        self.model.to(device=device, memory_format=torch.channels_last)
+        prepare_for_inference(self.model, device)
         self.device = device
         self.meta: dict[str, Any] = dict(state.get("meta", {}))
         self.feature_mean = np.asarray(state["feature_mean"], dtype=np.float32)
