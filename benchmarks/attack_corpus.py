@@ -1,6 +1,6 @@
 """The sandbox attack corpus per class: attacks, refused, contained, escaped (target 0).
 
-    .venv/bin/python benchmarks/attack_corpus.py [--junit FILE]
+    .venv/bin/python benchmarks/attack_corpus.py [--junit FILE] [--out FILE]
 
 Runs `tests/test_sandbox_attacks.py` (or reads a JUnit XML file that a run of it wrote) and counts each
 test as one attack: a test that passes was refused (statically, at validation and at load, or by the
@@ -19,6 +19,8 @@ import tempfile
 import xml.etree.ElementTree as ET
 from collections import Counter
 from pathlib import Path
+
+from neusis.provenance import recorded
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = ROOT / "tests" / "test_sandbox_attacks.py"
@@ -44,8 +46,14 @@ def classify(name: str) -> tuple[str, str]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--junit", type=Path, help="read this JUnit XML instead of running the tests")
+    ap.add_argument("--out", type=Path, help="also write the table to this results file, with date, machine and command")
     args = ap.parse_args()
-    junit = args.junit
+    with recorded(args.out, "Sandbox attack corpus"):
+        return corpus(args.junit)
+
+
+def corpus(junit: Path | None) -> int:
+    """Run (or read) the attack tests and print the table per class; 1 when an attack escaped."""
     if junit is None:
         junit = Path(tempfile.mkdtemp(prefix="neusis-corpus-")) / "junit.xml"
         subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(TESTS),

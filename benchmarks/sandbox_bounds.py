@@ -1,7 +1,7 @@
 """The sandbox's stated bounds, measured: what one hostile program costs a frame, and what the largest result
 the boundary lets through costs the parent (GRiD's merge and the world model).
 
-    .venv/bin/python benchmarks/sandbox_bounds.py [--repeats 3]
+    .venv/bin/python benchmarks/sandbox_bounds.py [--repeats 3] [--out FILE]
 
 Part 1 runs each budget attack beside the honest program in one `run_frame` (the default SandboxConfig:
 1000 ms budget, 1 s hard grace) and prints the median extra wall time over the honest program alone,
@@ -17,10 +17,12 @@ import argparse
 import pickle
 import statistics
 import time
+from pathlib import Path
 
 from grid.pipeline import EOIProgram, Grid
 from mission.descriptions import parse_description
 from mission.generator import GeneratorRequest, generate_scenario
+from neusis.provenance import recorded
 from reasoner.executor import ExecResult
 from reasoner.program import EOIQuery, Program
 from reasoner.sandbox import Sandbox, SandboxConfig
@@ -144,10 +146,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--parent-only", action="store_true", help="only part 2")
+    ap.add_argument("--out", type=Path, help="also write what is printed to this results file, with date, machine and "
+                                             "command")
     args = ap.parse_args()
-    if not args.parent_only:
-        attack_costs(args.repeats)
-    parent_cost(args.repeats)
+    with recorded(args.out, "Sandbox bounds"):
+        if not args.parent_only:
+            attack_costs(args.repeats)
+        parent_cost(args.repeats)
 
 
 if __name__ == "__main__":
