@@ -58,7 +58,7 @@ TOOLS = {"colour": "classify_object_attributes", "type": "classify_object_types"
 #: a run whose classifiers load other weights uses the file beside those (`RunConfig.calibration_files`).
 CALIBRATIONS: dict[str, Path] = {"default": calibration_beside(WEIGHTS_DIR / CARNET_WEIGHTS)}
 #: How a calibration file is made (named in the error for a missing or invalid one).
-FIT_COMMAND = "neusis perception fit-confusion --seeds 1000..1003 --out tools/weights/carnet.confusion.json"
+FIT_COMMAND = "neusis perception fit-confusion --seeds 1000..1003 --config CONFIG --out FILE"
 
 Confusion = Literal["measured", "generic"]
 
@@ -139,7 +139,8 @@ class Calibration:
 
 
 def _fail(path: Path, why: str) -> CalibrationError:
-    return CalibrationError(f"{path}: {why}; make it with `{FIT_COMMAND}`")
+    return CalibrationError(f"{path}: {why}; make it with `{FIT_COMMAND.replace('FILE', str(path))}` "
+                            f"(CONFIG: the configuration whose perception it measures)")
 
 
 def _matrix(path: Path, where: str, value: Any, n: int) -> np.ndarray:
