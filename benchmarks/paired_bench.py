@@ -22,9 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from mission.io import load_scenario
-from mission.scoring import MATCH_RADIUS_M
+from mission.scoring import is_correct, truth_centres
 from mission.track_scoring import TrackCounts
-from mission.world import resolve_world
 from neusis.bench_stats import mean_ci
 
 Run = dict[str, Any]
@@ -40,14 +39,10 @@ def _offline(run_dir: Path) -> list[dict[str, Any]]:
     report, scenario_file = run_dir / "report.json", run_dir / "scenario.json"
     if not (report.is_file() and scenario_file.is_file()):
         return []
-    scenario = load_scenario(scenario_file)
-    world = resolve_world(scenario)
-    out = []
-    for x in json.loads(report.read_text())["offline"]:
-        car = world.car(scenario.truth[x["eoi_id"]]).centre
-        out.append({"eoi": x["eoi_id"], "probability": x["probability"],
-                    "correct": math.dist((x["x"], x["y"], x["z"]), car) <= MATCH_RADIUS_M})
-    return out
+    centres = truth_centres(load_scenario(scenario_file))
+    return [{"eoi": x["eoi_id"], "probability": x["probability"],
+             "correct": is_correct(centres, x["eoi_id"], (x["x"], x["y"], x["z"]))}
+            for x in json.loads(report.read_text())["offline"]]
 
 
 def load(bench: Path) -> dict[str, dict[str, Run]]:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from mission.io import load_scenario
 from mission.schema import Scenario
-from mission.scoring import MATCH_RADIUS_M
+from mission.scoring import is_correct, truth_centres
 from mission.world import resolve_world
 from neusis.worldmodel_eval import Stream, replay
 from worldmodel import WorldModelConfig
@@ -52,10 +52,10 @@ class Case:
 
 def _cases(source: str, scenario: Scenario, online: list[Report], withdrawn: list[Report]) -> list[Case]:
     world = resolve_world(scenario)
-    centre = {e.id: world.car(scenario.truth[e.id]).centre for e in scenario.mission.eois}
+    centres = truth_centres(scenario, world)
 
     def correct(r: Report) -> bool:
-        return math.dist((r.x, r.y, r.z), centre[r.eoi_id]) <= MATCH_RADIUS_M
+        return is_correct(centres, r.eoi_id, (r.x, r.y, r.z))
 
     def truth(r: Report) -> str:
         car = min(world.cars, key=lambda c: math.dist((r.x, r.y, r.z), c.centre))

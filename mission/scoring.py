@@ -63,23 +63,33 @@ class Score:
         return sorted(t for t in self.first_correct_t.values() if t is not None)
 
 
-def score_reports(scenario: Scenario, reports: list[EOIReport], world: ResolvedWorld | None = None,
-                  radius_m: float = MATCH_RADIUS_M) -> Score:
-    """Score reports: correct when within `radius_m` of the true car of the reported EOI."""
+def truth_centres(scenario: Scenario, world: ResolvedWorld | None = None) -> dict[str, tuple[float, float, float]]:
+    """EOI id -> the centre of its true car (ScenarioError when an EOI has no ground truth)."""
     world = world or resolve_world(scenario)
     eoi_ids = [e.id for e in scenario.mission.eois]
     missing = [e for e in eoi_ids if e not in scenario.truth]
     if missing:
         raise ScenarioError(f"truth.{missing[0]}", "no ground truth for this EOI: cannot score")
-    centres = {e: world.car(scenario.truth[e]).centre for e in eoi_ids}
+    return {e: world.car(scenario.truth[e]).centre for e in eoi_ids}
+
+
+def is_correct(centres: dict[str, tuple[float, float, float]], eoi_id: str, xyz: tuple[float, float, float],
+               radius_m: float = MATCH_RADIUS_M) -> bool:
+    """The paper's rule: a report at `xyz` for `eoi_id` is correct when within `radius_m` (3D) of its true car."""
+    c = centres.get(eoi_id)
+    return c is not None and math.dist(xyz, c) <= radius_m
+
+
+def score_reports(scenario: Scenario, reports: list[EOIReport], world: ResolvedWorld | None = None,
+                  radius_m: float = MATCH_RADIUS_M) -> Score:
+    """Score reports: correct when within `radius_m` of the true car of the reported EOI."""
+    centres = truth_centres(scenario, world)
+    eoi_ids = list(centres)
     found = {e: False for e in eoi_ids}
     first: dict[str, float | None] = {e: None for e in eoi_ids}
     correct = 0
     for r in sorted(reports, key=lambda r: r.t):
-        c = centres.get(r.eoi_id)
-        if c is None:
-            continue  # a report for an EOI the mission does not have is simply wrong
-        if math.dist((r.x, r.y, r.z), c) <= radius_m:
+        if is_correct(centres, r.eoi_id, (r.x, r.y, r.z), radius_m):  # a report for an unknown EOI is wrong
             correct += 1
             if not found[r.eoi_id]:
                 found[r.eoi_id] = True
