@@ -37,6 +37,15 @@ def _with_llm(config: RunConfig, args: argparse.Namespace) -> RunConfig:
     return config.model_copy(update={"llm": llm_settings(args)})
 
 
+def _output_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, help="run directory (new or empty; see --force)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an earlier run in --out: its files are deleted first (a directory that holds no "
+                        "run is still refused)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
+
+
 def add_run_parsers(sub: argparse._SubParsersAction) -> None:
     """Add `run` and `bench`."""
     p = sub.add_parser("run", help="fly one mission in the built-in simulator and write a run directory",
@@ -55,13 +64,26 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:
                                                       "(default neusis)")
     add_llm_options(p, default=None)
     p.add_argument("--cache-dir", help="program cache folder (else $NEUSIS_CACHE_DIR, else cache/)")
-    p.add_argument("--out", required=True, help="run directory (new or empty; see --force)")
-    p.add_argument("--force", action="store_true",
-                   help="replace an earlier run in --out: its files are deleted first (a directory that holds no "
-                        "run is still refused)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
-    p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
+    p.add_argument("--record-frames", metavar="DATASET",
+                   help="also record every frame the agent sees (RGB, depth, poses, time; segmentation and truth "
+                        "when the world has them) as a dataset folder, for `neusis replay`")
+    _output_options(p)
     p.set_defaults(func=cmd_run)
+
+    r = sub.add_parser("replay", help="run GRiD and the world model over a recorded dataset and score them",
+                       description="The paper's offline evaluation: serve a dataset's frames (recorded by `neusis "
+                                   "run --record-frames`) in order to GRiD and the world model of a configuration, "
+                                   "and score the reports online (every report) and offline (the final one per "
+                                   "EOI). The flight is the recorded one: the planner's commands are ignored. "
+                                   "Writes a run directory as `neusis run` does.")
+    r.add_argument("dataset", help="a dataset folder")
+    r.add_argument("--config", default="neusis", help="preset or a .toml/.json file (default neusis)")
+    r.add_argument("--scenario", help="search another scenario's EOIs in the same frames (its world must be the "
+                                      "recorded one; default: the recorded scenario)")
+    add_llm_options(r, default=None)
+    r.add_argument("--cache-dir", help="program cache folder (else $NEUSIS_CACHE_DIR, else cache/)")
+    _output_options(r)
+    r.set_defaults(func=cmd_replay)
 
     b = sub.add_parser("bench", help="run scenarios x configurations and tabulate the paper's columns",
                        description="Every scenario x configuration as its own `neusis run` process (a crash or a "
@@ -90,8 +112,59 @@ def cmd_run(args: argparse.Namespace) -> int:
     except (ConfigError, ScenarioError, RunDirError, ValueError, OSError) as exc:
         print(f"neusis: error: {exc}", file=sys.stderr)
         return 2
-    runner = MissionRunner(scenario, config, out, args.cache_dir, progress=None if args.quiet or args.json else sys.stderr)
-    metrics = runner.run()
+    env, observers = None, []
+    if args.record_frames:
+        from sim.dataset import DatasetError
+
+        from .agent import make_environment
+        from .observers.recording import FrameRecorder
+
+        env = make_environment(config)
+        try:
+            observers = [FrameRecorder(Path(args.record_frames), env)]
+        except DatasetError as exc:
+            env.close()
+            print(f"neusis: error: {exc}", file=sys.stderr)
+            return 2
+    runner = MissionRunner(scenario, config, out, args.cache_dir, progress=None if args.quiet or args.json else sys.stderr,
+                           env=env, extra_observers=observers)
+    try:
+        metrics = runner.run()
+    finally:
+        if env is not None:
+            env.close()
+    return _summary(args, runner, metrics, out)
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from sim.dataset import END, Dataset, DatasetError
+    from sim.replay import replay_environment, replay_scenario
+
+    from .runner import MissionRunner, RunDirError, prepare_run_dir
+
+    out = Path(args.out)
+    try:
+        config = _with_llm(load_config(args.config), args)
+        dataset = Dataset(Path(args.dataset))
+        scenario = replay_scenario(dataset, load_scenario(args.scenario) if args.scenario else None)
+        size = (dataset.camera.intrinsics.width, dataset.camera.intrinsics.height)
+        if size != (config.width, config.height):
+            raise ConfigError(f"{args.dataset}: frames are {size[0]}x{size[1]}, configuration {config.name!r} expects "
+                              f"{config.width}x{config.height}")
+        prepare_run_dir(out, args.force, keep=[Path(args.cache_dir)] if args.cache_dir else [])
+    except (ConfigError, ScenarioError, RunDirError, DatasetError, ValueError, OSError) as exc:
+        print(f"neusis: error: {exc}", file=sys.stderr)
+        return 2
+    if dataset.end is None:
+        print(f"neusis: warning: {args.dataset} has no {END}: the recording was cut short after "
+              f"{len(dataset)} frames", file=sys.stderr)
+    runner = MissionRunner(scenario, config, out, args.cache_dir, progress=None if args.quiet or args.json else sys.stderr,
+                           env=replay_environment(dataset))
+    return _summary(args, runner, runner.run(), out)
+
+
+def _summary(args: argparse.Namespace, runner: Any, metrics: dict[str, Any], out: Path) -> int:
+    """Print the run's summary (or its metrics with --json) and return its exit code."""
     if args.json:
         print(json.dumps(metrics, indent=2))
     elif not args.quiet:
