@@ -25,6 +25,7 @@ from mission.io import load_scenario
 from mission.scoring import is_correct, truth_centres
 from mission.track_scoring import TrackCounts
 from neusis.bench_stats import mean_ci
+from neusis.provenance import collect
 
 Run = dict[str, Any]
 METRICS: tuple[tuple[str, Callable[[Run], float]], ...] = (
@@ -142,8 +143,9 @@ def main(argv: list[str] | None = None) -> int:
     lines += section("adverse (fog, snow, rain, dusk, night)", runs, every - clear, args.reference, configs, args.low)
     text = "\n".join(lines)
     print(text)
-    if args.out:
-        args.out.write_text(text + "\n")
+    if args.out:  # the tables stay markdown, under the provenance block (date, machine, command)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(f"{collect(None if argv is None else [__file__, *argv]).markdown()}\n{text}\n")
     return 0
 
 
