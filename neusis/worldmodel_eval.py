@@ -9,6 +9,9 @@ ground cells each frame sees are kept for the belief map. Streams are saved, so 
 very same observations. Evaluation: each world-model mode replays every stream; online reports
 (all of them, updates included) and the offline report (best candidate per EOI) are scored with
 the 5 m rule. Counts are pooled over runs: F1 from the pooled precision and recall.
+
+`--datasets` evaluates recorded flights instead (`sim.dataset`, e.g. missions recorded by `neusis run
+--record-frames`): their frames go through the same GRiD pass, in recorded order.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import json
 import pickle
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -27,10 +30,14 @@ import numpy as np
 
 from grid import FrameObservations
 from mission import EVALUATION_SEEDS, GeneratorRequest, atomic_write_text, generate_scenario
+from mission.frame import Frame
 from mission.io import atomic_write
+from mission.maps import PriorMaps
 from mission.schema import Scenario
 from mission.scoring import f1_score, score_reports
-from sim import CameraViews
+from sim import CameraViews, Environment
+from sim.dataset import Dataset, DatasetError
+from sim.replay import replay_environment
 from worldmodel import CoverageMap, Report, WorldKnowledge, WorldModel, WorldModelConfig
 from worldmodel.calibration import Confusion, attribute_models
 from worldmodel.reports import reports_document
@@ -92,19 +99,43 @@ def record(seed: int, weather: str, time_of_day: str, frames: int | None = None,
         poses = flight_poses(scenario, step_m=SPEED_MPS * FRAME_DT_S)
         limit = int(scenario.mission.time_limit_s / FRAME_DT_S)
         poses = poses[: min(limit, frames or limit)]
-        coverage = CoverageMap(scenario.world.size_m / 2)
-        out, cells = [], []
-        with make_grid(config, parse_descriptions(scenario), tool_resources(config, env), cache_dir) as grid:
-            for frame in camera_frames(env, poses, FRAME_DT_S):
-                out.append(grid.process(frame))
-                cells.append(coverage.cells_seen_in(frame))
+        out, cells = _observe(config, scenario, env, camera_frames(env, poses, FRAME_DT_S), cache_dir)
     finally:
         env.close()
-    s = Stream(scenario, f"{weather}/{time_of_day}", out, cells, maps, time.perf_counter() - t0,
+    return _stream(scenario, out, cells, maps, time.perf_counter() - t0, config, log, f"seed {seed}")
+
+
+def record_dataset(dataset: Dataset, config: RunConfig = PRESETS["neusis"], log: TextIO | None = None,
+                   cache_dir: str | None = None) -> Stream:
+    """The configuration's GRiD observations of a recorded flight (`neusis run --record-frames`, `sim.dataset`)."""
+    t0 = time.perf_counter()
+    env = replay_environment(dataset)
+    frames = (dataset.frame(i) for i in range(len(dataset)))
+    out, cells = _observe(config, dataset.scenario, env, frames, cache_dir)
+    return _stream(dataset.scenario, out, cells, dataset.prior_maps(), time.perf_counter() - t0, config, log,
+                   str(dataset.path))
+
+
+def _observe(config: RunConfig, scenario: Scenario, env: Environment, frames: Iterable[Frame],
+             cache_dir: str | None) -> tuple[list[FrameObservations], list[np.ndarray]]:
+    """GRiD's observations of each frame and the ground cells each frame sees."""
+    coverage = CoverageMap(scenario.world.size_m / 2)
+    out, cells = [], []
+    with make_grid(config, parse_descriptions(scenario), tool_resources(config, env), cache_dir) as grid:
+        for frame in frames:
+            out.append(grid.process(frame))
+            cells.append(coverage.cells_seen_in(frame))
+    return out, cells
+
+
+def _stream(scenario: Scenario, out: list[FrameObservations], cells: list[np.ndarray], maps: PriorMaps,
+            seconds: float, config: RunConfig, log: TextIO | None, what: str) -> Stream:
+    w = scenario.world
+    s = Stream(scenario, f"{w.weather}/{w.time_of_day}", out, cells, maps, seconds,
                config.perception, dict(config.tool_config().backends), config.calibration_files())
     if log:
         n_obs = sum(len(f.observations) for f in out)
-        print(f"worldmodel eval: recorded seed {seed} {s.condition}: {len(out)} frames, {n_obs} observations "
+        print(f"worldmodel eval: recorded {what} {s.condition}: {len(out)} frames, {n_obs} observations "
               f"[{s.seconds:.1f} s]", file=log, flush=True)
     return s
 
@@ -200,6 +231,8 @@ def add_worldmodel_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/worldmodel-eval"),
                    help="folder for streams/, reports/ and results (default runs/worldmodel-eval)")
     p.add_argument("--rerecord", action="store_true", help="record the streams again even if saved ones exist")
+    p.add_argument("--datasets", help="comma list of recorded flights (`neusis run --record-frames`) to evaluate "
+                                      "instead of the scripted flights of --seeds x --conditions")
     p.set_defaults(func=cmd_eval)
 
 
@@ -214,10 +247,17 @@ def cmd_eval(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"neusis: error: {exc}", file=sys.stderr)
         return 2
-    conds = args.conditions
+    conds = [] if args.datasets else args.conditions
     t0 = time.perf_counter()
     streams = []
-    for seed in args.seeds:
+    try:
+        datasets = [Dataset(Path(d)) for d in args.datasets.split(",")] if args.datasets else []
+    except DatasetError as exc:
+        print(f"neusis: error: {exc}", file=sys.stderr)
+        return 2
+    for ds in datasets:
+        streams.append(record_dataset(ds, config, log=sys.stderr, cache_dir=args.cache_dir))
+    for seed in args.seeds if not datasets else []:
         for w, t in conds:
             path = args.out / "streams" / (f"{seed}-{w}-{t}{'' if args.frames is None else f'-{args.frames}f'}"
                                            f"{'' if config.name == 'neusis' else '-' + config.name}.pkl")

@@ -16,6 +16,7 @@ from neusis.loop import LoopObserver, Tick
 from neusis.observers.recording import FrameRecorder
 from neusis.run_config import PRESETS
 from neusis.runner import MissionRunner
+from neusis.worldmodel_eval import record_dataset
 from sim import GroundTruth
 from sim.dataset import END, HEADER, INDEX, Dataset, DatasetError
 from sim.replay import replay_environment, replay_scenario
@@ -86,6 +87,22 @@ def test_replay_reproduces_the_live_missions_reports(recorded, tmp_path: Path, c
     ma, mb = (json.loads((d / "metrics.json").read_text()) for d in (live, tmp_path / "replay"))
     for key in ("status", "frames", "found", "success_rate", "online", "offline", "search_time_s", "koz_violations"):
         assert ma[key] == mb[key], key
+
+
+def _seen(observations) -> list[tuple]:
+    return [(o.frame_index, o.track_id, o.point.xyz.tolist(), dict(o.matches)) for o in observations]
+
+
+def test_the_world_model_evaluation_takes_a_recorded_flight(recorded, tmp_path: Path, capsys) -> None:
+    path, _, ticks = recorded
+    stream = record_dataset(Dataset(path), PRESETS["neusis"], cache_dir=str(tmp_path / "cache"))
+    assert stream.condition == "clear/day" and len(stream.frames) == len(ticks)
+    for fo, tick in zip(stream.frames, ticks):
+        assert _seen(fo.observations) == _seen(tick.observations.observations)
+    assert main(["worldmodel", "eval", "--datasets", str(path), "--out", str(tmp_path / "wm"),
+                 "--cache-dir", str(tmp_path / "cache")]) == 0
+    assert "(1 recorded flights" in capsys.readouterr().out
+    assert main(["worldmodel", "eval", "--datasets", str(tmp_path / "nothing"), "--out", str(tmp_path / "wm")]) == 2
 
 
 def test_replay_searches_another_scenarios_eois_in_the_same_frames(recorded, tmp_path: Path) -> None:
