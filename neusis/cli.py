@@ -206,9 +206,11 @@ def build_parser() -> argparse.ArgumentParser:
     from .reason_cli import add_reason_parsers
     from .worldmodel_eval import add_explain_parser, add_worldmodel_parser
 
+    from .record_cli import add_record_parser
     from .run_cli import add_run_parsers
 
     add_run_parsers(sub)
+    add_record_parser(sub)
     add_reason_parsers(sub)
     add_worldmodel_parser(sub)
     add_explain_parser(sub)

@@ -24,6 +24,8 @@ from snac import BoustrophedonCoverage, ListedOrder, Navigator, StagedPlanner, p
 SPEED_MPS = 10.0
 FRAME_INTERVAL_S = 2.0
 STEP_M = SPEED_MPS * FRAME_INTERVAL_S
+#: The mission camera's period (s): 2 frames per simulated second, as `LoopSettings.camera_hz`.
+MISSION_FRAME_DT_S = 0.5
 #: Distance between the lanes over an AOI (the camera sees ~75 m across at its centre).
 LANE_SPACING_M = 40.0
 #: KOZ margin of the flights' navigator (as a mission's).
@@ -84,3 +86,10 @@ def camera_frames(env: CameraViews, poses: Sequence[CameraPose], dt_s: float | N
     """One frame per pose, rendered without flying there; stamped index i and time i * dt_s when dt_s is given."""
     for i, pose in enumerate(poses):
         yield env.render(pose) if dt_s is None else env.render(pose, t=i * dt_s, index=i)
+
+
+def mission_camera_poses(scenario: Scenario, frames: int | None = None) -> list[CameraPose]:
+    """The flight as the mission camera sees it: a pose every 0.5 s at 10 m/s, until the time limit (or `frames`)."""
+    poses = flight_poses(scenario, step_m=SPEED_MPS * MISSION_FRAME_DT_S)
+    limit = int(scenario.mission.time_limit_s / MISSION_FRAME_DT_S)
+    return poses[: min(limit, frames or limit)]

@@ -24,7 +24,8 @@ from .reason_cli import add_llm_options, llm_settings
 from .run_config import PRESETS, ConfigError, RunConfig, load_config
 
 
-def _scenario(args: argparse.Namespace) -> Any:
+def scenario_from_args(args: argparse.Namespace) -> Any:
+    """The scenario of --scenario FILE, or generated from --seed (with --weather, --time-of-day)."""
     if args.scenario:
         return load_scenario(args.scenario)
     return generate_scenario(GeneratorRequest(seed=args.seed, weather=args.weather or "clear",
@@ -107,7 +108,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     try:
         config = _with_llm(load_config(args.config), args)
-        scenario = _scenario(args)
+        scenario = scenario_from_args(args)
         prepare_run_dir(out, args.force, keep=[Path(args.cache_dir)] if args.cache_dir else [])
     except (ConfigError, ScenarioError, RunDirError, ValueError, OSError) as exc:
         print(f"neusis: error: {exc}", file=sys.stderr)

@@ -44,7 +44,7 @@ from worldmodel.reports import reports_document
 
 from .agent import make_environment, make_grid, parse_descriptions, tool_resources
 from .arguments import DEFAULT_CONDITIONS, parse_conditions, parse_seeds
-from .flights import camera_frames, flight_poses
+from .flights import MISSION_FRAME_DT_S, camera_frames, mission_camera_poses
 from .provenance import collect
 from .run_config import PRESETS, ConfigError, RunConfig, load_config
 
@@ -52,7 +52,6 @@ MODES = ("reasoning", "naive", "bayesian")
 LABELS = {"none": "no world model", "reasoning": "world reasoning only", "naive": "+ naive accumulation",
           "bayesian": "+ Bayesian filtering"}
 STREAM_FORMAT = "neusis-stream/1"
-SPEED_MPS, FRAME_DT_S = 10.0, 0.5
 
 
 @dataclass
@@ -96,10 +95,8 @@ def record(seed: int, weather: str, time_of_day: str, frames: int | None = None,
                               f"(sim.CameraViews), which the scripted flights need")
         env.reset(scenario)
         maps = env.prior_maps()
-        poses = flight_poses(scenario, step_m=SPEED_MPS * FRAME_DT_S)
-        limit = int(scenario.mission.time_limit_s / FRAME_DT_S)
-        poses = poses[: min(limit, frames or limit)]
-        out, cells = _observe(config, scenario, env, camera_frames(env, poses, FRAME_DT_S), cache_dir)
+        poses = mission_camera_poses(scenario, frames)
+        out, cells = _observe(config, scenario, env, camera_frames(env, poses, MISSION_FRAME_DT_S), cache_dir)
     finally:
         env.close()
     return _stream(scenario, out, cells, maps, time.perf_counter() - t0, config, log, f"seed {seed}")

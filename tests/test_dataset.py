@@ -16,7 +16,8 @@ from neusis.loop import LoopObserver, Tick
 from neusis.observers.recording import FrameRecorder
 from neusis.run_config import PRESETS
 from neusis.runner import MissionRunner
-from neusis.worldmodel_eval import record_dataset
+from neusis.flights import mission_camera_poses
+from neusis.worldmodel_eval import record, record_dataset
 from sim import GroundTruth
 from sim.dataset import END, HEADER, INDEX, Dataset, DatasetError
 from sim.replay import replay_environment, replay_scenario
@@ -174,3 +175,18 @@ def test_an_oracle_recording_carries_truth_and_replays_with_it(tmp_path: Path) -
                  "--cache-dir", str(tmp_path / "cache")]) == 0
     a, b = (json.loads((d / "report.json").read_text()) for d in (live, tmp_path / "replay"))
     assert a == b
+
+
+def test_neusis_record_writes_the_scripted_flight_that_the_world_model_evaluation_flies(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "scripted"
+    assert main(["record", "--seed", "50002", "--frames", "12", "--out", str(out)]) == 0
+    ds = Dataset(out)
+    assert len(ds) == 12 and ds.end == {"status": "recorded", "frames": 12} and ds.records[3].t == 1.5
+    poses = mission_camera_poses(ds.scenario, 12)
+    assert all(np.array_equal(r.camera.position, p.position) for r, p in zip(ds.records, poses))
+    live = record(50002, "clear", "day", 12, cache_dir=str(tmp_path / "cache"))
+    replayed = record_dataset(ds, cache_dir=str(tmp_path / "cache"))
+    assert [_seen(f.observations) for f in live.frames] == [_seen(f.observations) for f in replayed.frames]
+    assert main(["record", "--seed", "50002", "--frames", "12", "--out", str(out)]) == 2
+    assert "already holds a dataset" in capsys.readouterr().err
+    assert main(["record", "--seed", "50002", "--frames", "0", "--out", str(tmp_path / "x")]) == 2
