@@ -51,7 +51,7 @@ class Agent:
 def make_environment(config: RunConfig) -> Environment:
     """The configuration's environment, with ground truth (segmentation) when its perception is the oracle."""
     settings = EnvironmentSettings(width=config.width, height=config.height,
-                                   ground_truth=config.perception == "oracle")
+                                   ground_truth=config.perception == "oracle", options=dict(config.environment_options))
     return environments(config.plugins).create(config.environment, settings)
 
 

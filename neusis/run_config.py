@@ -60,7 +60,10 @@ class RunConfig(BaseModel):
                                                                       "the perception's choice (your own tools)")
     planner: str = Field("snac", description="a registered planner (snac.planners(); `plugins` may add more)")
     planner_options: dict[str, Any] = Field(default_factory=dict, description="passed to the planner's factory")
-    environment: str = Field("builtin", description="a registered environment (the built-in simulator)")
+    environment: str = Field("builtin", description="a registered environment (builtin: the built-in simulator; "
+                                                    "airsim: AirSim / Cosys-AirSim over RPC)")
+    environment_options: dict[str, Any] = Field(default_factory=dict, description="passed to the environment's "
+                                                "factory (airsim: host, port, vehicle, camera, ...)")
     observers: list[str] = Field(default_factory=list, description="extra registered loop observers, by name")
     plugins: list[str] = Field(default_factory=list, description="modules with planners, environments or observers")
     camera_hz: float = Field(2.0, gt=0, le=30, description="frames per simulated second")

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeVar, runtime_checkable
 
@@ -40,11 +40,13 @@ def environments(extra: Iterable[str] = ()) -> Plugins:
 
 @dataclass(frozen=True)
 class EnvironmentSettings:
-    """What the mission configuration asks of any environment: image size, and ground truth for oracles."""
+    """What the mission configuration asks of any environment: image size, ground truth for oracles, and the
+    environment's own options (`RunConfig.environment_options`: each factory validates its own)."""
 
     width: int = 320
     height: int = 240
     ground_truth: bool = False
+    options: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

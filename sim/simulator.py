@@ -7,7 +7,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import shapely
 from pydantic import BaseModel, ConfigDict, Field
 
 from mission.frame import CameraIntrinsics, CameraPose, Frame, Pose
@@ -18,6 +17,7 @@ from mission.world import ResolvedWorld, resolve_world
 
 from .environment import (CameraSpec, Collision, Command, EnvironmentSettings, environment, FlyPath, Hover, KOZEvent, StepResult,
                           TruthObject)
+from .keep_out import KOZWatch
 from .lighting import Conditions, conditions_for
 from .prior_maps import prior_maps
 from .render import Renderer
@@ -98,12 +98,9 @@ class BuiltinSimulator:
                                   street_lamps(self.world.layout), self.config.shadow_resolution_m,
                                   self.config.render_threads)
         self._maps = prior_maps(self.world.layout)
-        self._kozs = [(k.id, shapely.Polygon(k.polygon)) for k in scenario.mission.kozs]
-        for _, poly in self._kozs:
-            shapely.prepare(poly)
         s = scenario.mission.start
+        self._kozs = KOZWatch(scenario.mission.kozs, s.x, s.y)
         self._uav = PointMassUAV(UAVState(np.array([s.x, s.y, s.z], dtype=np.float64), yaw=s.yaw), self.config.uav)
-        self._inside: set[str] = self._kozs_at(s.x, s.y)
         self._colliding = False
         self._t = 0.0
         self._frame_index = 0
@@ -124,7 +121,7 @@ class BuiltinSimulator:
     def checkpoint(self) -> _Checkpoint:
         """The dynamic state now; rendering is a function of it (the sensor noise of the frame counter)."""
         return _Checkpoint(self._episode, copy.deepcopy(self._flying()), self._t, self._frame_index,
-                           frozenset(self._inside), self._colliding)
+                           frozenset(self._kozs.inside), self._colliding)
 
     def restore(self, checkpoint: object) -> None:
         """Go back to a checkpoint taken since the last reset."""
@@ -133,7 +130,7 @@ class BuiltinSimulator:
             raise ValueError("restore: not a checkpoint of this simulator since its last reset")
         self._uav = copy.deepcopy(checkpoint.uav)
         self._t, self._frame_index = checkpoint.t, checkpoint.frame_index
-        self._inside, self._colliding = set(checkpoint.inside), checkpoint.colliding
+        self._kozs.inside, self._colliding = set(checkpoint.inside), checkpoint.colliding
 
     # -- control ----------------------------------------------------------------------------
     def command(self, command: Command) -> None:
@@ -146,16 +143,6 @@ class BuiltinSimulator:
             uav.set_path([], uav.limits.max_speed_mps)
         else:
             raise TypeError(f"unknown command {command!r}")
-
-    def _kozs_at(self, x: float, y: float) -> set[str]:
-        return {kid for kid, poly in self._kozs if shapely.intersects_xy(poly, x, y)}
-
-    def _kozs_crossed(self, a: np.ndarray, b: np.ndarray) -> set[str]:
-        """KOZs that the straight sub-step from a to b touches (even where both ends are outside)."""
-        if not self._kozs or float(np.hypot(*(b[:2] - a[:2]))) < 1e-9:
-            return set()
-        seg = shapely.LineString([(float(a[0]), float(a[1])), (float(b[0]), float(b[1]))])
-        return {kid for kid, poly in self._kozs if poly.intersects(seg)}
 
     def step(self, dt: float) -> StepResult:
         """Advance simulated time by dt seconds; report KOZ entries/exits and collisions on the way."""
@@ -171,13 +158,7 @@ class BuiltinSimulator:
             uav.step(dt / n)
             self._t = t0 + dt * (k + 1) / n  # no drift from summing sub-steps
             p = uav.state.position
-            now = self._kozs_at(float(p[0]), float(p[1]))
-            crossed = self._kozs_crossed(before, p) - now - self._inside  # clipped a corner in between
-            for kid in sorted((now - self._inside) | crossed):
-                events.append(KOZEvent(kid, self._t, float(p[0]), float(p[1]), entered=True))
-            for kid in sorted((self._inside - now) | crossed):
-                events.append(KOZEvent(kid, self._t, float(p[0]), float(p[1]), entered=False))
-            self._inside = now
+            events += self._kozs.move(before, p, self._t)
             colliding = bool(self._maps.occupancy.is_occupied(p[None])[0]) or p[2] < 0.0
             if colliding and not self._colliding:
                 hits.append(Collision(self._t, float(p[0]), float(p[1]), float(p[2])))
@@ -249,6 +230,12 @@ class BuiltinSimulator:
 
 @environment("builtin")
 def builtin_environment(settings: EnvironmentSettings) -> BuiltinSimulator:
-    """The built-in ray-cast simulator: offline, with ground truth (segmentation) and free camera views."""
-    return BuiltinSimulator(SimConfig(width=settings.width, height=settings.height,
-                                      segmentation=settings.ground_truth))
+    """The built-in ray-cast simulator: offline, with ground truth (segmentation) and free camera views.
+
+    `settings.options` may set any other `SimConfig` field (e.g. `hfov_deg`, `gimbal_pitch_deg`)."""
+    taken = sorted({"width", "height", "segmentation"} & set(settings.options))
+    if taken:
+        raise ValueError(f"environment_options: {', '.join(taken)} come from the configuration's width, height and "
+                         "perception, not from the options")
+    return BuiltinSimulator(SimConfig(**{**settings.options, "width": settings.width, "height": settings.height,
+                                         "segmentation": settings.ground_truth}))

@@ -15,7 +15,8 @@ from shapely.geometry import LineString, Point
 
 import mission
 from mission.maps import BEV_CLASSES
-from sim import BuiltinSimulator, Collision, Environment, FlyPath, Hover, SimConfig, UAVLimits
+from sim import BuiltinSimulator, Collision, Environment, EnvironmentSettings, FlyPath, Hover, SimConfig, UAVLimits
+from sim import environments as sim_environments
 
 # Tiny camera and a coarse shadow map: these tests are about flight, not pictures.
 FAST = SimConfig(width=8, height=8, shadow_resolution_m=5.0)
@@ -518,3 +519,13 @@ def test_uav_stays_close_to_the_commanded_polyline(points, speed) -> None:
     assert uav.idle, "the UAV should arrive and stop"
     assert np.linalg.norm(uav.state.position[:2] - path[-1][:2]) < 0.2
     assert worst <= limits.waypoint_tolerance_m + limits.corner_error_m
+
+
+def test_the_builtin_simulator_takes_its_options_too() -> None:
+    env = sim_environments().create("builtin", EnvironmentSettings(options={"hfov_deg": 60.0}))
+    try:
+        assert env.camera.hfov_deg == 60.0
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="width, height and perception"):
+        sim_environments().create("builtin", EnvironmentSettings(options={"width": 640}))
