@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, SerializerFunctionWrapHandler, field_validator, model_serializer
 
 from .geometry import polygon_problem
 from .vocabulary import CAR_COLORS, CAR_TYPES
@@ -89,8 +89,16 @@ class Car(_Strict):
     yaw: float = 0.0
 
 
+class WorldBackend(_Strict):
+    """The environment that holds this world when it is not the built-in simulator's (e.g. an Unreal map in AirSim):
+    a registered environment's name and its options (airsim: host, port, vehicle, camera)."""
+
+    name: Identifier
+    options: dict[str, str | int | float | bool] = Field(default_factory=dict)
+
+
 class World(_Strict):
-    """What the simulator builds."""
+    """What the simulator builds (or, with `backend`, which external environment holds it)."""
 
     seed: Annotated[int, Field(ge=0, lt=2**32)]
     size_m: Annotated[float, Field(ge=100, le=2000)] = 500.0  # the generator needs >= 200 m
@@ -98,6 +106,15 @@ class World(_Strict):
     time_of_day: TimeOfDay = "day"
     generate: bool = True
     cars: list[Car] = Field(default_factory=list)
+    backend: WorldBackend | None = None
+
+    @model_serializer(mode="wrap")
+    def _without_default_backend(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        """Files of worlds without a backend are written as before the field existed."""
+        data = handler(self)
+        if data.get("backend") is None:
+            data.pop("backend", None)
+        return data
 
 
 class Scenario(_Strict):

@@ -19,7 +19,7 @@ from mission.descriptions import Description, parse_description
 from mission.schema import Scenario
 from reasoner import ProgramCache, Reasoner, Sandbox
 from reasoner.clients import make_client
-from sim import Environment, EnvironmentSettings, GroundTruth, environments
+from sim import BUILTIN_ENVIRONMENT, Environment, EnvironmentSettings, GroundTruth, environments
 from snac import Footprint, Navigator, Planner, PlannerContext, planners, swath_width
 from tools import Registry, ToolResources
 from tools.toolkit import ObjectInfo
@@ -48,11 +48,23 @@ class Agent:
         self.grid.close()
 
 
-def make_environment(config: RunConfig) -> Environment:
-    """The configuration's environment, with ground truth (segmentation) when its perception is the oracle."""
+def make_environment(config: RunConfig, scenario: Scenario | None = None) -> Environment:
+    """The environment the mission flies in, with ground truth (segmentation) when the perception is the oracle.
+
+    It is the configuration's (`environment`, `environment_options`), unless the scenario's world names its own
+    (`world.backend`, e.g. an Unreal map in AirSim): then that one, with the scenario's options and the
+    configuration's `environment_options` over them (a machine's host, say). A configuration that names another
+    environment than the scenario's is refused."""
+    name, options = config.environment, dict(config.environment_options)
+    backend = scenario.world.backend if scenario is not None else None
+    if backend is not None:
+        if config.environment not in (BUILTIN_ENVIRONMENT, backend.name):
+            raise ConfigError(f"{config.name}: environment {config.environment!r}, but the scenario's world is in "
+                              f"{backend.name!r} (world.backend)")
+        name, options = backend.name, {**backend.options, **options}
     settings = EnvironmentSettings(width=config.width, height=config.height,
-                                   ground_truth=config.perception == "oracle", options=dict(config.environment_options))
-    return environments(config.plugins).create(config.environment, settings)
+                                   ground_truth=config.perception == "oracle", options=options)
+    return environments(config.plugins).create(name, settings)
 
 
 def truth_resources(env: Environment) -> ToolResources:

@@ -45,14 +45,14 @@ def cmd_record(args: argparse.Namespace) -> int:
         scenario = scenario_from_args(args)
         if args.frames is not None and args.frames < 1:
             raise ValueError(f"--frames must be at least 1, got {args.frames}")
+        env = make_environment(config, scenario)
     except (ConfigError, ScenarioError, ValueError) as exc:
         print(f"neusis: error: {exc}", file=sys.stderr)
         return 2
-    env = make_environment(config)
     writer: DatasetWriter | None = None
     try:
         if not isinstance(env, CameraViews):
-            print(f"neusis: error: environment {config.environment!r} cannot render free camera views "
+            print(f"neusis: error: environment {type(env).__name__} cannot render free camera views "
                   "(sim.CameraViews), which a scripted flight needs; record a mission with `neusis run "
                   "--record-frames` instead", file=sys.stderr)
             return 2

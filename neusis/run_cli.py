@@ -120,7 +120,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         from .agent import make_environment
         from .observers.recording import FrameRecorder
 
-        env = make_environment(config)
+        try:
+            env = make_environment(config, scenario)
+        except ConfigError as exc:
+            print(f"neusis: error: {exc}", file=sys.stderr)
+            return 2
         try:
             observers = [FrameRecorder(Path(args.record_frames), env)]
         except DatasetError as exc:

@@ -20,6 +20,7 @@ else:  # Python 3.10
     import tomli as tomllib
 
 from mission.plugins import PluginError
+from sim.environment import BUILTIN_ENVIRONMENT
 from reasoner.clients import LLMSettings
 from reasoner.sandbox import SandboxConfig
 from tools.backends.oracle import OracleOptions
@@ -60,7 +61,7 @@ class RunConfig(BaseModel):
                                                                       "the perception's choice (your own tools)")
     planner: str = Field("snac", description="a registered planner (snac.planners(); `plugins` may add more)")
     planner_options: dict[str, Any] = Field(default_factory=dict, description="passed to the planner's factory")
-    environment: str = Field("builtin", description="a registered environment (builtin: the built-in simulator; "
+    environment: str = Field(BUILTIN_ENVIRONMENT, description="a registered environment (builtin: the built-in simulator; "
                                                     "airsim: AirSim / Cosys-AirSim over RPC)")
     environment_options: dict[str, Any] = Field(default_factory=dict, description="passed to the environment's "
                                                 "factory (airsim: host, port, vehicle, camera, ...)")

@@ -191,7 +191,7 @@ class MissionRunner:
         env = self.env
         try:
             if env is None:
-                env = make_environment(c)
+                env = make_environment(c, self.scenario)
             loop = MissionLoop(env, lambda s, e: assemble_agent(c, s, e, self.cache_dir, self.extra_modules),
                                observers, LoopSettings(c.camera_hz, c.speed_mps, c.stop_when_all_reported, c.step_ahead),
                                should_stop=self._stopped)

@@ -1,7 +1,7 @@
 """Environments: the protocol, its optional capabilities, and the built-in ray-cast simulator."""
 
 from .environment import (CameraSpec, CameraViews, Collision, Command, Environment, EnvironmentSettings, FlyPath,
-                          GroundTruth, Hover, KOZEvent, Rewindable, StepResult, TruthObject, ENVIRONMENT_MODULES,
+                          GroundTruth, Hover, KOZEvent, Rewindable, StepResult, TruthObject, BUILTIN_ENVIRONMENT, ENVIRONMENT_MODULES,
                           environment, environments)
 from .lighting import Conditions, conditions_for
 from .render import Renderer, RenderOutput
@@ -10,7 +10,7 @@ from .simulator import BuiltinSimulator, SimConfig, builtin_environment, street_
 from .uav import PointMassUAV, UAVLimits, UAVState
 
 __all__ = [
-    "ENVIRONMENT_MODULES", "BuiltinSimulator", "CameraSpec", "CameraViews", "Collision", "Command", "Conditions", "Environment",
+    "BUILTIN_ENVIRONMENT", "ENVIRONMENT_MODULES", "BuiltinSimulator", "CameraSpec", "CameraViews", "Collision", "Command", "Conditions", "Environment",
     "EnvironmentSettings", "FlyPath", "GroundTruth", "Hover", "KOZEvent", "PointMassUAV", "RenderOutput", "Renderer", "Rewindable",
     "SceneMesh", "SceneObject", "SimConfig", "StepResult", "TruthObject", "UAVLimits", "UAVState", "build_scene", "builtin_environment", "conditions_for", "environment", "environments", "street_lamps",
 ]

@@ -26,6 +26,8 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 #: Modules scanned for environments by default.
 ENVIRONMENT_MODULES = ("sim",)
+#: The built-in simulator's registered name: the default environment.
+BUILTIN_ENVIRONMENT = "builtin"
 
 
 def environment(name: str) -> Callable[[F], F]:

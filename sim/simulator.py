@@ -15,7 +15,7 @@ from mission.maps import PriorMaps
 from mission.schema import Scenario
 from mission.world import ResolvedWorld, resolve_world
 
-from .environment import (CameraSpec, Collision, Command, EnvironmentSettings, environment, FlyPath, Hover, KOZEvent, StepResult,
+from .environment import (BUILTIN_ENVIRONMENT, CameraSpec, Collision, Command, EnvironmentSettings, environment, FlyPath, Hover, KOZEvent, StepResult,
                           TruthObject)
 from .keep_out import KOZWatch
 from .lighting import Conditions, conditions_for
@@ -228,7 +228,7 @@ class BuiltinSimulator:
         self._uav = None
 
 
-@environment("builtin")
+@environment(BUILTIN_ENVIRONMENT)
 def builtin_environment(settings: EnvironmentSettings) -> BuiltinSimulator:
     """The built-in ray-cast simulator: offline, with ground truth (segmentation) and free camera views.
 

@@ -272,6 +272,27 @@ def test_mission_equals_builtin(scenario, tmp_path: Path) -> None:
     assert (tmp_path / "airsim" / "report.json").read_text() == (tmp_path / "builtin" / "report.json").read_text()
 
 
+@pytest.mark.filterwarnings("ignore:AirSim")
+def test_a_scenario_whose_world_is_in_airsim_flies_there(scenario, tmp_path: Path) -> None:
+    """`world.backend` names the environment; the configuration's environment_options go over its options."""
+    from mission.schema import WorldBackend
+    from neusis.agent import make_environment
+
+    config = PRESETS["neusis"].model_copy(update={"width": W, "height": H})
+    with LoopbackServer(LoopbackAirSim(scenario, SimConfig(width=W, height=H))) as server:
+        backend = WorldBackend(name="airsim", options={"port": server.port, "vehicle": "Drone1", "timeout_s": 2.0})
+        there = scenario.model_copy(update={
+            "world": scenario.world.model_copy(update={"backend": backend}),
+            "mission": scenario.mission.model_copy(update={"time_limit_s": 2.0})})
+        metrics = MissionRunner(there, config, tmp_path / "run", cache_dir=str(tmp_path / "cache")).run()
+        assert metrics["status"] == "time_limit" and metrics["frames"] == 4
+    elsewhere = config.model_copy(update={"environment_options": {"port": _free_port(), "timeout_s": 1.0}})
+    metrics = MissionRunner(there, elsewhere, tmp_path / "gone", cache_dir=str(tmp_path / "cache")).run()
+    assert metrics["status"] == "error" and "cannot reach the AirSim server" in metrics["error"]
+    with pytest.raises(ValueError, match="the scenario's world is in 'airsim'"):
+        make_environment(config.model_copy(update={"environment": "replay-of-mine"}), there)
+
+
 # -- errors ------------------------------------------------------------------------------------------
 def test_server_not_reachable() -> None:
     port = _free_port()

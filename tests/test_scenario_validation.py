@@ -652,3 +652,18 @@ def test_start_inside_a_koz_is_rejected():
     data = base_scenario()
     data["mission"]["kozs"][0]["polygon"] = [[-210.0, -210.0], [-190.0, -210.0], [-190.0, -190.0], [-210.0, -190.0]]
     expect_error(data, "mission.start", "inside KOZ")
+
+
+def test_a_world_may_name_its_environment_and_old_files_stay_as_they_were() -> None:
+    s = mission.generate_scenario(mission.GeneratorRequest(seed=50000))
+    text = mission.scenario_json(s)
+    assert '"backend"' not in text  # a world without a backend is written as before the field existed
+    data = json.loads(text)
+    data["world"]["backend"] = {"name": "airsim", "options": {"host": "10.0.0.2", "port": 41451, "vehicle": "Drone1"}}
+    there = mission.parse_scenario(data)
+    assert there.world.backend is not None and there.world.backend.options["port"] == 41451
+    assert mission.parse_scenario(json.loads(mission.scenario_json(there))) == there
+    data["world"]["backend"] = {"name": "airsim", "hots": "x"}
+    with pytest.raises(mission.ScenarioError, match="hots"):
+        mission.parse_scenario(data)
+
