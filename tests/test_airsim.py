@@ -244,7 +244,8 @@ def test_mission_equals_builtin(scenario, tmp_path: Path) -> None:
         env = _adapter(server, config.width, config.height, timeout_s=5.0)
         via = _Trajectory()
         try:
-            m_airsim = MissionRunner(scenario, config, tmp_path / "airsim", env=env, extra_observers=[via]).run()
+            m_airsim = MissionRunner(scenario, config, tmp_path / "airsim", cache_dir=str(tmp_path / "cache-a"), env=env,
+                                     extra_observers=[via]).run()
             maps = env.prior_maps()
         finally:
             env.close()
@@ -256,7 +257,8 @@ def test_mission_equals_builtin(scenario, tmp_path: Path) -> None:
     ref = Direct(sim_config)
     direct = _Trajectory()
     try:
-        m_builtin = MissionRunner(scenario, config, tmp_path / "builtin", env=ref, extra_observers=[direct]).run()
+        m_builtin = MissionRunner(scenario, config, tmp_path / "builtin", cache_dir=str(tmp_path / "cache-b"), env=ref,
+                                  extra_observers=[direct]).run()  # each its own new cache: both synthesize
     finally:
         ref.close()
     assert m_airsim["status"] == m_builtin["status"] == "time_limit" and m_airsim["frames"] == 40
@@ -357,7 +359,7 @@ def test_server_stops_answering_mid_mission(scenario, tmp_path: Path) -> None:
         env = _adapter(server, timeout_s=2.0)
         try:
             t0 = time.monotonic()
-            metrics = MissionRunner(scenario, config, tmp_path, env=env).run()
+            metrics = MissionRunner(scenario, config, tmp_path, cache_dir=str(tmp_path / "cache"), env=env).run()
             assert time.monotonic() - t0 < 60
             written = json.loads((tmp_path / "metrics.json").read_text())
             end = json.loads((tmp_path / "events.jsonl").read_text().splitlines()[-1])
