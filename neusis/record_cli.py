@@ -13,10 +13,9 @@ from sim import CameraViews, GroundTruth, StepResult
 from sim.dataset import DatasetError, DatasetWriter
 
 from .agent import make_environment
-from .arguments import TIMES_OF_DAY, WEATHERS
 from .flights import MISSION_FRAME_DT_S, camera_frames, mission_camera_poses
 from .run_config import ConfigError, load_config
-from .run_cli import scenario_from_args
+from .run_cli import add_scenario_options, scenario_from_args
 
 
 def add_record_parser(sub: argparse._SubParsersAction) -> None:
@@ -27,11 +26,7 @@ def add_record_parser(sub: argparse._SubParsersAction) -> None:
                                    "every 0.5 s, until the time limit or --frames) through the configuration's "
                                    "environment and write every frame as a dataset folder. To record what an "
                                    "agent saw in a mission instead, use `neusis run --record-frames`.")
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--scenario", help="a scenario file")
-    src.add_argument("--seed", type=int, help="generate the scenario of this seed")
-    p.add_argument("--weather", choices=WEATHERS, help="with --seed")
-    p.add_argument("--time-of-day", choices=TIMES_OF_DAY, help="with --seed")
+    add_scenario_options(p)
     p.add_argument("--config", default="neusis", help="preset or file whose environment and image size render "
                                                       "(default neusis; an oracle configuration adds segmentation)")
     p.add_argument("--frames", type=int, help="at most this many frames (default: the time limit's)")

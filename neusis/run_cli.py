@@ -38,6 +38,15 @@ def _with_llm(config: RunConfig, args: argparse.Namespace) -> RunConfig:
     return config.model_copy(update={"llm": llm_settings(args)})
 
 
+def add_scenario_options(p: argparse.ArgumentParser) -> None:
+    """--scenario FILE | --seed N [--weather W] [--time-of-day T]: what `scenario_from_args` reads."""
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--scenario", help="a scenario file")
+    src.add_argument("--seed", type=int, help="generate the scenario of this seed")
+    p.add_argument("--weather", choices=WEATHERS, help="with --seed")
+    p.add_argument("--time-of-day", choices=TIMES_OF_DAY, help="with --seed")
+
+
 def _output_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="run directory (new or empty; see --force)")
     p.add_argument("--force", action="store_true",
@@ -56,11 +65,7 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:
                                    "the mission ended (time limit or every EOI reported), 1 on an error, 2 on bad "
                                    "input (a non-empty --out without --force included), 130 after SIGINT and 143 "
                                    "after SIGTERM (metrics.json status 'interrupted').")
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--scenario", help="a scenario file")
-    src.add_argument("--seed", type=int, help="generate the scenario of this seed")
-    p.add_argument("--weather", choices=WEATHERS, help="with --seed")
-    p.add_argument("--time-of-day", choices=TIMES_OF_DAY, help="with --seed")
+    add_scenario_options(p)
     p.add_argument("--config", default="neusis", help=f"preset ({', '.join(PRESETS)}) or a .toml/.json file "
                                                       "(default neusis)")
     add_llm_options(p, default=None)

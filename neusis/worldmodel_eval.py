@@ -244,7 +244,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"neusis: error: {exc}", file=sys.stderr)
         return 2
-    conds = [] if args.datasets else args.conditions
+    conds = args.conditions
     t0 = time.perf_counter()
     streams = []
     try:
@@ -254,7 +254,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         return 2
     for ds in datasets:
         streams.append(record_dataset(ds, config, log=sys.stderr, cache_dir=args.cache_dir))
-    for seed in args.seeds if not datasets else []:
+    for seed in [] if datasets else args.seeds:  # recorded flights replace the scripted ones
         for w, t in conds:
             path = args.out / "streams" / (f"{seed}-{w}-{t}{'' if args.frames is None else f'-{args.frames}f'}"
                                            f"{'' if config.name == 'neusis' else '-' + config.name}.pkl")

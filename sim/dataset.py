@@ -90,14 +90,19 @@ def _maps_bytes(maps: PriorMaps) -> bytes:
     return buf.getvalue()
 
 
+def refuse_existing(path: Path) -> Path:
+    """`path`, unless it already holds a dataset (then DatasetError): a recording never overwrites another."""
+    if (path / HEADER).exists():
+        raise DatasetError(f"{path}: already holds a dataset (remove it or record elsewhere)")
+    return path
+
+
 class DatasetWriter:
     """Writes a dataset frame by frame (`add`), then `finish`; the header is written when it is opened."""
 
     def __init__(self, path: Path, scenario: Scenario, camera: CameraSpec, maps: PriorMaps, source: str,
                  start: Pose, truth: tuple[TruthObject, ...] | None = None) -> None:
-        self.path = Path(path)
-        if (self.path / HEADER).exists():
-            raise DatasetError(f"{self.path}: already holds a dataset (remove it or record elsewhere)")
+        self.path = refuse_existing(Path(path))
         (self.path / FRAMES_DIR).mkdir(parents=True, exist_ok=True)
         self.camera, self.frames = camera, 0
         atomic_write_bytes(self.path / MAPS, _maps_bytes(maps))

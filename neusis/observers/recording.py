@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from sim import Environment, GroundTruth
-from sim.dataset import HEADER, DatasetError, DatasetWriter
+from sim.dataset import DatasetWriter, refuse_existing
 
 from ..loop import LoopObserver, RunEnd, RunStart, Tick
 
@@ -15,9 +15,7 @@ class FrameRecorder(LoopObserver):
     them) and the step that led to it, as the mission runs; `end.json` says how it ended."""
 
     def __init__(self, path: Path, env: Environment) -> None:
-        self.path = Path(path)
-        if (self.path / HEADER).exists():
-            raise DatasetError(f"{self.path}: already holds a dataset (remove it or record elsewhere)")
+        self.path = refuse_existing(Path(path))  # before the mission starts, not at its first tick
         self.env = env
         self.writer: DatasetWriter | None = None
 
