@@ -285,3 +285,16 @@ def test_with_oracle_perception_the_camera_sees_only_the_oracles_range() -> None
     assert mine.worldmodel.seen_ground_m == 40.0
     assert [PRESETS[f"oracle-{r}"].planner for r in ("lawnmower", "selection", "optimised")] + [o.planner] == [
         "lawnmower", "belief-greedy", "optimised-lawnmower", "snac"]
+
+
+def test_the_oracle_bound_flies_at_the_configured_speed(tmp_path: Path) -> None:
+    """metrics.json's oracle search times are those of a flight at the run's `speed_mps`: half as fast, twice
+    as long (the bound is a shortest path, the same at either speed)."""
+    bounds = {}
+    for speed in (10.0, 5.0):
+        config = PRESETS["oracle"].model_copy(update={"speed_mps": speed})
+        out = tmp_path / f"v{speed:g}"
+        bounds[speed] = MissionRunner(short(limit_s=2.0), config, out, cache_dir=str(tmp_path / "cache")).run()[
+            "oracle_search_time_s"]
+    assert bounds[10.0] and all(t is not None for t in bounds[10.0])
+    assert bounds[5.0] == pytest.approx([2 * t for t in bounds[10.0]], abs=0.02)

@@ -53,7 +53,7 @@ def standard_observers(context: ObserverContext, progress: TextIO | None = None)
     from .progress import ProgressBar
     from .reports import ReportWriter
 
-    metrics = MetricsObserver(context.out / "metrics.json", context.config.name)
+    metrics = MetricsObserver(context.out / "metrics.json", context.config.name, context.config.speed_mps)
     out: list[Observer] = [ProgressBar(progress)] if progress is not None else []
     out += [ReportWriter(context.out / "report.json", context.config.name), metrics,
             EventLogObserver(context.out / "events.jsonl", context.config.name),

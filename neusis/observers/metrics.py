@@ -26,9 +26,11 @@ MACHINE_KEYS = ("wall_s", "frames_per_s", "component_s", "component_share", "pea
 class MetricsObserver(LoopObserver):
     """Follows the flight (path, KOZ entries, collisions, frames, time per component); scores and writes at the end."""
 
-    def __init__(self, path: Path, config_name: str) -> None:
+    def __init__(self, path: Path, config_name: str, speed_mps: float = LoopSettings().speed_mps) -> None:
         self.path = path
         self.config_name = config_name
+        self.speed_mps = speed_mps
+        """The UAV's commanded speed, at which the oracle bound flies too."""
         self.wall0 = time.perf_counter()
         self.seconds: dict[str, float] = {c: 0.0 for c in COMPONENTS}
         self.path_xy: list[tuple[float, float]] = []
@@ -68,16 +70,19 @@ class MetricsObserver(LoopObserver):
     def on_end(self, end: RunEnd) -> None:
         self.metrics = mission_metrics(end.scenario, self.config_name, end, self.path_m, self.koz_entries,
                                        self.collisions, self.seconds, time.perf_counter() - self.wall0, self.world,
-                                       self.tracks.counts().document() if self.tracks is not None else None)
+                                       self.tracks.counts().document() if self.tracks is not None else None,
+                                       self.speed_mps)
         atomic_write_text(self.path, json.dumps(self.metrics, indent=2) + "\n")
 
 
 def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: float, koz: list[dict[str, Any]],
                     collisions: int, seconds: dict[str, float], wall_s: float,
-                    world: ResolvedWorld | None = None, tracking: dict[str, Any] | None = None) -> dict[str, Any]:
+                    world: ResolvedWorld | None = None, tracking: dict[str, Any] | None = None,
+                    speed_mps: float = LoopSettings().speed_mps) -> dict[str, Any]:
     """The metrics document of a run (scored against the scenario's truth when it has one for every EOI);
     `world` is the scenario's resolved world when the caller has it, `tracking` the track-id figures
-    (`mission.track_scoring.TrackCounts.document`) when it followed the flight."""
+    (`mission.track_scoring.TrackCounts.document`) when it followed the flight, `speed_mps` the UAV's
+    commanded speed (the oracle bound's)."""
     n = len(scenario.mission.eois)
     total = sum(seconds.values())
     base = {"format": METRICS_FORMAT, "status": end.status, "error": end.error, "config": config_name,
@@ -106,7 +111,7 @@ def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: f
         "offline": {"precision": off.precision, "recall": off.recall, "f1": off.f1, "reports": off.n_reports,
                     "correct": off.n_correct_reports, "success_rate": off.success_rate},
         "search_time_s": [times[i] if i < len(times) else None for i in range(max(4, n))],
-        "oracle_search_time_s": oracle_bound(scenario, world, end),
+        "oracle_search_time_s": oracle_bound(scenario, world, end, speed_mps),
         "found": on.found,
     }
 
