@@ -1,6 +1,11 @@
 """Do GRiD's track ids change what the world model concludes? Recorded streams replayed with and without them.
 
     .venv/bin/python benchmarks/track_ablation.py 'DIR/*.pkl' [--radius 3] [--out FILE]
+    .venv/bin/python benchmarks/track_ablation.py DIR --record CONFIG [--frames 300] [--out FILE]
+
+With --record, DIR is a folder: the 12 flights of `benchmarks/calibration.py` are recorded into it through
+CONFIG's GRiD (a preset or a file, e.g. `default-bbox`: CarNet with bbox-centre projection, where 3D
+positions alone separate cars less well), each only when missing, and then replayed.
 
 Each recorded stream (`neusis.worldmodel_eval.Stream`, e.g. from `benchmarks/calibration.py`) is replayed
 through the default Bayesian world model twice: as recorded, and with every observation's track id
@@ -15,12 +20,16 @@ import argparse
 import dataclasses
 import glob
 import math
+import sys
 from collections import Counter
 from pathlib import Path
 
+from calibration import FLIGHTS
 from mission.scoring import score_reports
 from mission.world import resolve_world
-from neusis.worldmodel_eval import Stream, replay
+from neusis.provenance import write_result
+from neusis.run_config import load_config
+from neusis.worldmodel_eval import Stream, record, replay
 from worldmodel import WorldModelConfig
 
 
@@ -50,12 +59,28 @@ def figures(stream: Stream, radius_m: float) -> Counter[str]:
                     "online_correct": on.n_correct_reports})
 
 
+def record_flights(folder: Path, config_name: str, frames: int) -> None:
+    """The calibration flights through `config_name`'s GRiD, saved in `folder` (those already there are kept)."""
+    config = load_config(config_name)
+    folder.mkdir(parents=True, exist_ok=True)
+    for seed, weather, tod in FLIGHTS:
+        path = folder / f"{seed}-{weather}-{tod}-{frames}f.pkl"
+        if not path.is_file():
+            record(seed, weather, tod, frames, config=config, log=sys.stderr).save(path)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("streams", help="a glob of recorded stream files")
+    ap.add_argument("streams", help="a glob of recorded stream files (with --record: a folder)")
     ap.add_argument("--radius", type=float, default=3.0)
+    ap.add_argument("--record", metavar="CONFIG", help="record the calibration flights through this configuration "
+                                                       "into the folder STREAMS first (those missing)")
+    ap.add_argument("--frames", type=int, default=300, help="with --record: frames per flight (default 300)")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
+    if args.record:
+        record_flights(Path(args.streams), args.record, args.frames)
+        args.streams = str(Path(args.streams) / f"*-{args.frames}f.pkl")
     paths = sorted(glob.glob(args.streams))
     if not paths:
         raise SystemExit(f"track_ablation: no files match {args.streams!r}")
@@ -81,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
                       *(line(a, b, f) for a, b, f in rows)])
     print(text)
     if args.out:
-        args.out.write_text(text + "\n")
+        write_result(args.out, text, "Track ids in the world model: replay with and without them")
     return 0
 
 
