@@ -198,11 +198,13 @@ def build_parser() -> argparse.ArgumentParser:
     train = sub.add_parser("train", help="train the simulator-trained backends",
                            description="Train models from simulator frames of training seeds (< 50000).")
     train_sub = train.add_subparsers(dest="action", required=True, metavar="WHAT")
+    from .int8_cli import add_int8_parser
     from .perception_train import add_train_parser
     from .probe_train import add_probe_parser
 
     add_train_parser(train_sub)
     add_probe_parser(train_sub)
+    add_int8_parser(train_sub)
     from .reason_cli import add_reason_parsers
     from .worldmodel_eval import add_explain_parser, add_worldmodel_parser
 

@@ -93,3 +93,67 @@ def test_train_command_takes_the_network_widths(tmp_path: Path, capsys) -> None:
         assert main(["train", "perception", "--widths", bad, "--out", str(tmp_path / "bad.pt")]) == 2
         assert "widths" in capsys.readouterr().err
     assert not (tmp_path / "bad.pt").exists()
+
+
+# ---------------------------------------------------------------------------------------------- int8
+
+INT8 = {f"{t}/neural": {"int8": True} for t in NEURAL}
+
+
+@pytest.fixture(scope="module")
+def tiny_int8(tiny_weights: Path) -> Path:
+    from neusis.cli import main
+
+    assert main(["train", "int8", "--weights", str(tiny_weights), "--seeds", "11", "--frames-per-seed", "2"]) == 0
+    return tiny_weights.with_name("carnet.int8.pt")
+
+
+def test_int8_form_is_saved_beside_the_weights_and_reloads_exactly(tiny_weights: Path, tiny_int8: Path,
+                                                                     frame) -> None:
+    assert tiny_int8.is_file()
+    rt = load_runtime(tiny_weights, int8=True)
+    assert rt.int8 and any("quantized" in type(m).__module__ for m in rt.model.modules())
+    from neusis.int8_cli import calibration_inputs
+    from tools.carnet.quantized import quantize
+
+    x = torch.from_numpy(network_input(frame))[None].contiguous(memory_format=torch.channels_last)
+    fresh = quantize(load_runtime(tiny_weights).model, calibration_inputs([11], 2))  # what the command computed
+    with torch.inference_mode():
+        a, b = rt.model(x), fresh(x)
+    assert all(torch.equal(p, q) for p, q in zip(a, b))
+    # int8 is an approximation of the float network: its car probabilities stay close on the same frame
+    float_rt = load_runtime(tiny_weights)
+    with torch.inference_mode():
+        pf = torch.sigmoid(float_rt.model(x)[0])
+    assert float(torch.abs(torch.sigmoid(a[0]) - pf).mean()) < 0.05
+
+
+def test_the_int8_option_serves_all_four_tools(tiny_weights: Path, tiny_int8: Path, frame) -> None:
+    kit = Toolkit(ToolConfig(backends=NEURAL, options=INT8), ToolResources(weights_dir=tiny_weights.parent))
+    dets = kit.find(frame, "car")
+    if dets:
+        colours = kit.classify_object_attributes(frame, dets[0], ["red", "white"])
+        assert sum(colours.values()) == pytest.approx(1.0)
+    runtimes = list({id(v): v for v in kit.resources.shared.values()}.values())
+    assert len(runtimes) == 1 and runtimes[0].int8
+
+
+def test_int8_missing_or_from_other_weights_fails_clearly(tiny_weights: Path, tiny_int8: Path,
+                                                          tmp_path: Path) -> None:
+    import shutil
+
+    from neusis.cli import main
+    from tools.carnet.errors import Int8Error
+
+    other = tmp_path / "carnet.pt"
+    shutil.copy(tiny_weights, other)
+    with pytest.raises(Int8Error, match="neusis train int8 --weights"):
+        load_runtime(other, int8=True)
+    shutil.copy(tiny_int8, tmp_path / "carnet.int8.pt")
+    load_runtime(other, int8=True)  # the same bytes: accepted
+    state = torch.load(other, weights_only=True)
+    state["meta"] = {**state.get("meta", {}), "changed": True}
+    torch.save(state, other)
+    with pytest.raises(Int8Error, match="made from other weights"):
+        load_runtime(other, int8=True)
+    assert main(["train", "int8", "--weights", str(other), "--seeds", "50000"]) == 2

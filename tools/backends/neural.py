@@ -29,15 +29,17 @@ class NeuralOptions(BaseModel):
     weights: str = Field(DEFAULT_WEIGHTS, description="file name in ToolResources.weights_dir, or a path")
     threshold: float = Field(0.5, gt=0, lt=1, description="car probability that makes a pixel a car pixel")
     min_pixels: int = Field(12, ge=1)
+    int8: bool = Field(False, description="run CarNet quantised to int8 (`NAME.int8.pt` beside the weights, made by "
+                                          "`neusis train int8`); set it for all four neural backends alike")
 
 
 class _Neural:
     def __init__(self, options: NeuralOptions | None, resources: ToolResources) -> None:
         o = options or NeuralOptions()
         path = weights_file(o.weights, resources.weights_dir)
-        key = f"carnet:{path}:{o.threshold}:{o.min_pixels}"
+        key = f"carnet:{path}:{o.threshold}:{o.min_pixels}:{o.int8}"
         if key not in resources.shared:
-            rt = load_runtime(path, resources.device)
+            rt = load_runtime(path, resources.device, o.int8)
             rt.threshold, rt.min_pixels = o.threshold, o.min_pixels
             resources.shared[key] = rt
         self.runtime: CarNetRuntime = resources.shared[key]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,13 +18,11 @@ from mission.vocabulary import CAR_COLORS, CAR_TYPES
 
 from ..geometry import depth_edges, height_map
 from ..types import Box, box_iou
-from .model import CarNet
+from .errors import WeightsError
+from .model import IN_CHANNELS, CarNet
+from .quantized import load_int8
 
 WEIGHTS_FORMAT = "neusis-carnet/1"
-
-
-class WeightsError(RuntimeError):
-    """The CarNet weights file is missing or not one this code can read."""
 
 
 def network_input(frame: Frame) -> np.ndarray:
@@ -74,13 +73,20 @@ class CarNetRuntime:
     """A loaded CarNet with its linear probes; `analyse(frame)` gives the car instances of a frame."""
 
     def __init__(self, state: dict[str, Any], device: str = "cpu", threshold: float = 0.5,
-                 min_pixels: int = 12, depth_edge_rel: float = 0.04) -> None:
+                 min_pixels: int = 12, depth_edge_rel: float = 0.04, int8_of: Path | None = None) -> None:
         if state.get("format") != WEIGHTS_FORMAT:
             raise WeightsError(f"not a CarNet weights file (format {state.get('format')!r}, "
                                f"expected {WEIGHTS_FORMAT!r})")
         self.model = CarNet(tuple(state["widths"]))  # type: ignore[arg-type]
         self.model.load_state_dict({k: v.float() for k, v in state["model"].items()})
         prepare_for_inference(self.model, device)
+        self.int8 = int8_of is not None
+        """Whether the network runs in int8 (`tools.carnet.quantized`, from the file beside `int8_of`)."""
+        if int8_of is not None:
+            if device != "cpu":
+                raise WeightsError(f"int8 CarNet runs on the CPU only, not on {device!r}")
+            example = torch.zeros(1, IN_CHANNELS, 64, 64).contiguous(memory_format=torch.channels_last)
+            self.model = load_int8(self.model, int8_of, example)  # type: ignore[assignment]
         self.device = device
         self.meta: dict[str, Any] = dict(state.get("meta", {}))
         self.feature_mean = np.asarray(state["feature_mean"], dtype=np.float32)
@@ -95,7 +101,12 @@ class CarNetRuntime:
         x = torch.from_numpy(network_input(frame))[None].to(self.device)
         x, h, w = _pad8(x)
         x = x.contiguous(memory_format=torch.channels_last)
-        logits, feats = self.model(x)
+        if self.int8:
+            with warnings.catch_warnings():  # int8 concatenation warns of differing scales: measured, see the module
+                warnings.simplefilter("ignore")
+                logits, feats = self.model(x)
+        else:
+            logits, feats = self.model(x)
         prob = torch.sigmoid(logits)[0, 0, :h, :w].cpu().numpy()
         return prob, feats[0, :, : (h + 1) // 2, : (w + 1) // 2].cpu().numpy()
 
@@ -137,13 +148,14 @@ class CarNetRuntime:
         return best
 
 
-def load_runtime(path: Path, device: str = "cpu") -> CarNetRuntime:
-    """Load CarNet weights saved by `neusis train perception`."""
+def load_runtime(path: Path, device: str = "cpu", int8: bool = False) -> CarNetRuntime:
+    """Load CarNet weights saved by `neusis train perception` (in int8 from the file beside them, made by
+    `neusis train int8`, when `int8`)."""
     if not path.is_file():
         raise WeightsError(f"CarNet weights not found at {path}: train them with `neusis train perception` "
                            "(or choose other backends, e.g. find=classical)")
     state = torch.load(path, map_location="cpu", weights_only=True)
-    return CarNetRuntime(state, device=device)
+    return CarNetRuntime(state, device=device, int8_of=path if int8 else None)
 
 
 PROBE_LABELS = {"color": tuple(CAR_COLORS), "type": tuple(CAR_TYPES)}
