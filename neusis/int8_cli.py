@@ -53,7 +53,7 @@ def cmd_int8(args: argparse.Namespace) -> int:
     xs = calibration_inputs(args.seeds, args.frames_per_seed)
     quantized = quantize(model, xs)
     out = int8_file(weights)
-    save_int8(out, quantized, weights, {"seeds": args.seeds, "frames": len(xs), "backend": "x86",
+    save_int8(out, quantized, xs[0], weights, {"seeds": args.seeds, "frames": len(xs), "backend": "x86",
                                         "torch": str(torch.__version__)})
     print(f"{out}: int8 CarNet calibrated on {len(xs)} frames of seeds {args.seeds[0]}..{args.seeds[-1]} "
           f"[{time.perf_counter() - t0:.1f} s]")

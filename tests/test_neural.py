@@ -112,7 +112,7 @@ def test_int8_form_is_saved_beside_the_weights_and_reloads_exactly(tiny_weights:
                                                                      frame) -> None:
     assert tiny_int8.is_file()
     rt = load_runtime(tiny_weights, int8=True)
-    assert rt.int8 and any("quantized" in type(m).__module__ for m in rt.model.modules())
+    assert rt.int8 and "quantized::conv2d" in str(rt.model.inlined_graph)
     from neusis.int8_cli import calibration_inputs
     from tools.carnet.quantized import quantize
 

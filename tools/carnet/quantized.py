@@ -3,15 +3,17 @@
 The network in its run-time form (`prepare_for_inference`: batch norms folded) goes through PyTorch's
 FX graph-mode quantisation with the x86 backend's default configuration (int8 weights per output
 channel, int8 activations with ranges observed on calibration frames), `torch.ao.quantization`. The
-result is saved as `NAME.int8.pt` beside `NAME.pt`, bound to those weights by their SHA-256, and
-loaded by `CarNetRuntime` when a configuration asks for it (`NeuralOptions.int8`). `neusis train int8`
-makes the file from frames of a training seed's flight.
+result is traced to TorchScript and saved as `NAME.int8.pt` beside `NAME.pt` (loading it takes 0.2 s,
+where rebuilding the FX graph takes seconds), bound to those weights by their SHA-256 (an extra file in
+the archive), and loaded by `CarNetRuntime` when a configuration asks for it (`NeuralOptions.int8`).
+`neusis train int8` makes the file from frames of training seeds' flights.
 """
 
 from __future__ import annotations
 
 import copy
 import hashlib
+import json
 import warnings
 from collections.abc import Iterable
 from pathlib import Path
@@ -65,26 +67,28 @@ def quantize(model: nn.Module, calibration: Iterable[torch.Tensor]) -> nn.Module
     return _convert(prepared)
 
 
-def save_int8(path: Path, quantized: nn.Module, weights: Path, meta: dict[str, Any]) -> None:
-    """Write the int8 network's parameters and ranges, bound to the float weights they came from."""
-    torch.save({"format": INT8_FORMAT, "weights_sha256": file_sha256(weights), "meta": meta,
-                "state": quantized.state_dict()}, path)
+def save_int8(path: Path, quantized: nn.Module, example: torch.Tensor, weights: Path, meta: dict[str, Any]) -> None:
+    """Write the int8 network as TorchScript (traced on `example`), bound to the float weights it came from."""
+    with warnings.catch_warnings(), torch.inference_mode():
+        warnings.simplefilter("ignore")
+        script = torch.jit.trace(quantized, example)
+    extra = {"format": INT8_FORMAT, "weights_sha256": file_sha256(weights), "meta.json": json.dumps(meta)}
+    torch.jit.save(script, str(path), _extra_files=extra)
 
 
-def load_int8(model: nn.Module, weights: Path, example: torch.Tensor) -> nn.Module:
-    """The int8 network saved beside `weights`, built on the run-time network `model` (same widths)."""
+def load_int8(weights: Path) -> nn.Module:
+    """The int8 network saved beside `weights` (`Int8Error` when it is missing or made from other weights)."""
     path = int8_file(weights)
     if not path.is_file():
         raise Int8Error(f"no int8 CarNet at {path}: make it with `neusis train int8 --weights {weights}`")
-    record = torch.load(path, map_location="cpu", weights_only=True)
-    if record.get("format") != INT8_FORMAT:
-        raise Int8Error(f"{path}: not an int8 CarNet file (format {record.get('format')!r}, expected {INT8_FORMAT!r})")
-    if record.get("weights_sha256") != file_sha256(weights):
+    extra = {"format": "", "weights_sha256": "", "meta.json": ""}
+    try:
+        script = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
+    except (RuntimeError, ValueError) as exc:
+        raise Int8Error(f"{path}: not an int8 CarNet file ({exc})") from None
+    if extra["format"].decode() != INT8_FORMAT:
+        raise Int8Error(f"{path}: not an int8 CarNet file (format {extra['format']!r}, expected {INT8_FORMAT!r})")
+    if extra["weights_sha256"].decode() != file_sha256(weights):
         raise Int8Error(f"{path} was made from other weights than {weights}: remake it with "
                         f"`neusis train int8 --weights {weights}`")
-    prepared = _fx(model, example)
-    with torch.inference_mode():
-        prepared(example)  # observers need one pass before conversion; the saved ranges replace it
-    quantized = _convert(prepared)
-    quantized.load_state_dict(record["state"])
-    return quantized
+    return script.eval()

@@ -19,7 +19,7 @@ from mission.vocabulary import CAR_COLORS, CAR_TYPES
 from ..geometry import depth_edges, height_map
 from ..types import Box, box_iou
 from .errors import WeightsError
-from .model import IN_CHANNELS, CarNet
+from .model import CarNet
 from .quantized import load_int8
 
 WEIGHTS_FORMAT = "neusis-carnet/1"
@@ -85,8 +85,7 @@ class CarNetRuntime:
         if int8_of is not None:
             if device != "cpu":
                 raise WeightsError(f"int8 CarNet runs on the CPU only, not on {device!r}")
-            example = torch.zeros(1, IN_CHANNELS, 64, 64).contiguous(memory_format=torch.channels_last)
-            self.model = load_int8(self.model, int8_of, example)  # type: ignore[assignment]
+            self.model = load_int8(int8_of)  # type: ignore[assignment]
         self.device = device
         self.meta: dict[str, Any] = dict(state.get("meta", {}))
         self.feature_mean = np.asarray(state["feature_mean"], dtype=np.float32)
