@@ -11,9 +11,8 @@ folded as at run time), interleaved frame by frame so background load hits them 
              recent PyTorch but still shipped);
   onnxruntime  the module exported to ONNX and run by ONNX Runtime's CPU provider, when `onnx` and
              `onnxruntime` are installed (they are not dependencies of the project);
-  int8       static post-training quantisation (`torch.ao.quantization` FX mode, the x86 backend's
-             default configuration: per-channel int8 weights, int8 activations), its ranges calibrated
-             on --calibration-frames frames of a training seed's flight (seed 0), not on the timed ones.
+  int8       the shipped int8 form (`tools/weights/carnet.int8.pt`, made by `neusis train int8`:
+             `tools.carnet.quantized`), as `CarNetRuntime` loads it, when that file exists.
 For each thread count (`torch.set_num_threads`, ONNX Runtime's intra-op threads) it prints the
 median and p90 milliseconds per frame, the largest difference from eager in the car logits and
 features, and how many pixels of the car mask (probability > 0.5) differ over all frames.
@@ -29,6 +28,7 @@ import argparse
 import io
 import statistics
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -41,6 +41,7 @@ from neusis.flights import camera_frames, flight_poses
 from neusis.provenance import recorded
 from neusis.run_config import PRESETS
 from tools.carnet.model import CarNet
+from tools.carnet.quantized import CAT_SCALES_WARNING, int8_file
 from tools.carnet.runtime import _pad8, load_runtime, network_input, prepare_for_inference
 from tools.toolkit import CARNET_WEIGHTS, weights_file
 
@@ -59,25 +60,7 @@ def inputs(seed: int, n: int) -> list[torch.Tensor]:
             for f in frames]
 
 
-def int8(model: torch.nn.Module, calibration: list[torch.Tensor]) -> torch.nn.Module:
-    """A statically quantised copy of the model, its activation ranges observed on the calibration inputs."""
-    import copy
-    import warnings
-
-    from torch.ao.quantization import get_default_qconfig_mapping
-    from torch.ao.quantization.quantize_fx import convert_fx, prepare_fx
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the FX API warns that it is moving to torchao
-        prepared = prepare_fx(copy.deepcopy(model).eval(), get_default_qconfig_mapping("x86"), (calibration[0],))
-        with torch.inference_mode():
-            for x in calibration:
-                prepared(x)
-        return convert_fx(prepared)
-
-
-def forms(model: torch.nn.Module, example: torch.Tensor, threads: int,
-          calibration: list[torch.Tensor] | None = None) -> dict[str, Form]:
+def forms(model: torch.nn.Module, example: torch.Tensor, threads: int) -> dict[str, Form]:
     """Every available form of the model, each returning (logits, features) as arrays."""
     def torch_form(m: Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]) -> Form:
         def run(x: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
@@ -89,8 +72,10 @@ def forms(model: torch.nn.Module, example: torch.Tensor, threads: int,
     with torch.inference_mode():
         frozen = torch.jit.freeze(torch.jit.trace(model, example))
     out = {"eager": torch_form(model), "frozen": torch_form(frozen)}
-    if calibration:
-        out["int8"] = torch_form(int8(model, calibration))
+    if int8_file(WEIGHTS).is_file():
+        out["int8"] = torch_form(load_runtime(WEIGHTS, int8=True).model)
+    else:
+        print(f"int8 form skipped: no {int8_file(WEIGHTS)} (make it with `neusis train int8`)")
     try:
         import onnx  # noqa: F401 - torch.onnx.export writes through it
         import onnxruntime as ort
@@ -118,8 +103,6 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=20)
     ap.add_argument("--repeats", type=int, default=5, help="passes over the frames")
     ap.add_argument("--threads", default="1,2", help="comma list of thread counts")
-    ap.add_argument("--calibration-frames", type=int, default=20,
-                    help="frames of training seed 0 that calibrate the int8 form (0: no int8 form)")
     ap.add_argument("--widths", help="slash-separated channel widths to time instead, e.g. 16,24,32,48/12,16,24,32")
     ap.add_argument("--out", type=Path, help="also write what is printed to this results file, with date, machine and command")
     args = ap.parse_args()
@@ -177,14 +160,14 @@ def run_widths(args: argparse.Namespace, candidates: list[tuple[int, int, int, i
 
 def run(args: argparse.Namespace) -> None:
     """Measure and print."""
+    warnings.filterwarnings("ignore", message=CAT_SCALES_WARNING)  # as CarNetRuntime does (tools.carnet.quantized)
     xs = inputs(args.seed, args.frames)
-    calibration = inputs(0, args.calibration_frames) if args.calibration_frames > 0 else None
     model = load_runtime(WEIGHTS).model
     print(f"CarNet forms: seed {args.seed}, {len(xs)} frames, input {tuple(xs[0].shape)}, {args.repeats} passes, "
           f"torch {torch.__version__}")
     for threads in (int(t) for t in args.threads.split(",")):
         torch.set_num_threads(threads)
-        available = forms(model, xs[0], threads, calibration)
+        available = forms(model, xs[0], threads)
         ref = [available["eager"](x) for x in xs]
         times: dict[str, list[float]] = {k: [] for k in available}
         for name, f in available.items():  # warm-up

@@ -6,7 +6,8 @@ The paper's planning section rests on "the given time, which is insufficient to 
 scenario this prints the lawnmower's sweep of every AOI (the `lawnmower` planner's lanes, from the built-in
 camera's swath at the mission altitude), the shortest order to visit them all from the start around the KOZs
 (every order tried, from the travel-time matrix SNaC uses), and their sum as a share of the time limit at
-each speed: the load. Below 1 the lawnmower has time to sweep everything, whatever its order.
+each speed: the load. Below 1 there is time to sweep every AOI (in the best order; the `lawnmower`
+planner flies a random one, so for it the load is a lower bound).
 """
 
 from __future__ import annotations

@@ -64,7 +64,7 @@ def record_flights(folder: Path, config_name: str, frames: int) -> None:
     config = load_config(config_name)
     folder.mkdir(parents=True, exist_ok=True)
     for seed, weather, tod in FLIGHTS:
-        path = folder / f"{seed}-{weather}-{tod}-{frames}f.pkl"
+        path = folder / f"{config.name}-{seed}-{weather}-{tod}-{frames}f.pkl"  # named by the configuration
         if not path.is_file():
             record(seed, weather, tod, frames, config=config, log=sys.stderr).save(path)
 
@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.record:
         record_flights(Path(args.streams), args.record, args.frames)
-        args.streams = str(Path(args.streams) / f"*-{args.frames}f.pkl")
+        args.streams = str(Path(args.streams) / f"{load_config(args.record).name}-*-{args.frames}f.pkl")
     paths = sorted(glob.glob(args.streams))
     if not paths:
         raise SystemExit(f"track_ablation: no files match {args.streams!r}")

@@ -12,7 +12,7 @@ import torch
 from mission import TRAINING_SEEDS, GeneratorRequest, generate_scenario
 
 from .agent import make_environment
-from .arguments import DEFAULT_CONDITIONS, parse_seeds
+from .arguments import DEFAULT_CONDITIONS, parse_seeds, positive
 from .flights import camera_frames, flight_poses
 from .run_config import PRESETS
 
@@ -40,6 +40,7 @@ def calibration_inputs(seeds: list[int], frames_per_seed: int) -> list[torch.Ten
 
 
 def cmd_int8(args: argparse.Namespace) -> int:
+    from tools.carnet.errors import WeightsError
     from tools.carnet.quantized import int8_file, quantize, save_int8
     from tools.carnet.runtime import load_runtime
 
@@ -49,13 +50,17 @@ def cmd_int8(args: argparse.Namespace) -> int:
         return 2
     weights = Path(args.weights)
     t0 = time.perf_counter()
-    model = load_runtime(weights).model
+    try:
+        model = load_runtime(weights).model
+    except WeightsError as exc:
+        print(f"neusis: error: {exc}", file=sys.stderr)
+        return 2
     xs = calibration_inputs(args.seeds, args.frames_per_seed)
     quantized = quantize(model, xs)
     out = int8_file(weights)
     save_int8(out, quantized, xs[0], weights, {"seeds": args.seeds, "frames": len(xs), "backend": "x86",
                                         "torch": str(torch.__version__)})
-    print(f"{out}: int8 CarNet calibrated on {len(xs)} frames of seeds {args.seeds[0]}..{args.seeds[-1]} "
+    print(f"{out}: int8 CarNet calibrated on {len(xs)} frames of seeds {', '.join(map(str, args.seeds))} "
           f"[{time.perf_counter() - t0:.1f} s]")
     return 0
 
@@ -72,5 +77,5 @@ def add_int8_parser(sub: argparse._SubParsersAction) -> None:
                                    "the same for segment and both classifiers).")
     p.add_argument("--weights", default=str(WEIGHTS_DIR / CARNET_WEIGHTS), help="float weights (default: the shipped)")
     p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0..5"), help="training seeds (default 0..5)")
-    p.add_argument("--frames-per-seed", type=int, default=8, help="frames per seed (default 8)")
+    p.add_argument("--frames-per-seed", type=positive, default=8, help="frames per seed (default 8)")
     p.set_defaults(func=cmd_int8)

@@ -129,11 +129,15 @@ def test_int8_form_is_saved_beside_the_weights_and_reloads_exactly(tiny_weights:
 
 
 def test_the_int8_option_serves_all_four_tools(tiny_weights: Path, tiny_int8: Path, frame) -> None:
+    from tools.types import Detection
+
     kit = Toolkit(ToolConfig(backends=NEURAL, options=INT8), ToolResources(weights_dir=tiny_weights.parent))
     dets = kit.find(frame, "car")
-    if dets:
-        colours = kit.classify_object_attributes(frame, dets[0], ["red", "white"])
-        assert sum(colours.values()) == pytest.approx(1.0)
+    assert all(0.0 <= d.score <= 1.0 for d in dets)
+    box = dets[0] if dets else Detection((40.0, 40.0, 80.0, 70.0), 0.9, "car")
+    assert sum(kit.classify_object_attributes(frame, box, ["red", "white"]).values()) == pytest.approx(1.0)
+    assert sum(kit.classify_object_types(frame, box, ["sedan", "suv"]).values()) == pytest.approx(1.0)
+    assert kit.segment(frame, box).pixels.shape == frame.depth.shape
     runtimes = list({id(v): v for v in kit.resources.shared.values()}.values())
     assert len(runtimes) == 1 and runtimes[0].int8
 
@@ -157,3 +161,4 @@ def test_int8_missing_or_from_other_weights_fails_clearly(tiny_weights: Path, ti
     with pytest.raises(Int8Error, match="made from other weights"):
         load_runtime(other, int8=True)
     assert main(["train", "int8", "--weights", str(other), "--seeds", "50000"]) == 2
+    assert main(["train", "int8", "--weights", str(tmp_path / "none.pt"), "--seeds", "11"]) == 2

@@ -16,7 +16,7 @@ from mission.track_scoring import TrackTally
 from mission.world import ResolvedWorld, resolve_world
 from snac.bound import oracle_search_times
 
-from ..loop import COMPONENTS, LoopObserver, LoopSettings, Planned, RunEnd, RunStart, Tick
+from ..loop import COMPONENTS, LoopObserver, Planned, RunEnd, RunStart, Tick
 
 METRICS_FORMAT = "neusis-metrics/1"
 #: Keys of metrics.json that depend on the machine and its load, not on the flight (comparisons skip them).
@@ -26,7 +26,7 @@ MACHINE_KEYS = ("wall_s", "frames_per_s", "component_s", "component_share", "pea
 class MetricsObserver(LoopObserver):
     """Follows the flight (path, KOZ entries, collisions, frames, time per component); scores and writes at the end."""
 
-    def __init__(self, path: Path, config_name: str, speed_mps: float = LoopSettings().speed_mps) -> None:
+    def __init__(self, path: Path, config_name: str, speed_mps: float) -> None:
         self.path = path
         self.config_name = config_name
         self.speed_mps = speed_mps
@@ -69,16 +69,16 @@ class MetricsObserver(LoopObserver):
 
     def on_end(self, end: RunEnd) -> None:
         self.metrics = mission_metrics(end.scenario, self.config_name, end, self.path_m, self.koz_entries,
-                                       self.collisions, self.seconds, time.perf_counter() - self.wall0, self.world,
-                                       self.tracks.counts().document() if self.tracks is not None else None,
-                                       self.speed_mps)
+                                       self.collisions, self.seconds, time.perf_counter() - self.wall0,
+                                       self.speed_mps, self.world,
+                                       self.tracks.counts().document() if self.tracks is not None else None)
         atomic_write_text(self.path, json.dumps(self.metrics, indent=2) + "\n")
 
 
 def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: float, koz: list[dict[str, Any]],
                     collisions: int, seconds: dict[str, float], wall_s: float,
-                    world: ResolvedWorld | None = None, tracking: dict[str, Any] | None = None,
-                    speed_mps: float = LoopSettings().speed_mps) -> dict[str, Any]:
+                    speed_mps: float, world: ResolvedWorld | None = None,
+                    tracking: dict[str, Any] | None = None) -> dict[str, Any]:
     """The metrics document of a run (scored against the scenario's truth when it has one for every EOI);
     `world` is the scenario's resolved world when the caller has it, `tracking` the track-id figures
     (`mission.track_scoring.TrackCounts.document`) when it followed the flight, `speed_mps` the UAV's
@@ -117,7 +117,7 @@ def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: f
 
 
 def oracle_bound(scenario: Scenario, world: ResolvedWorld, end: RunEnd,
-                 speed_mps: float = LoopSettings().speed_mps) -> list[float | None] | None:
+                 speed_mps: float) -> list[float | None] | None:
     """The shortest flight's times to within camera reach of the 1st..k-th EOI (`snac.bound`), or None
     when the run has no agent or footprint to measure it with."""
     agent = end.agent

@@ -25,6 +25,10 @@ from torch import nn
 from .errors import Int8Error
 
 INT8_FORMAT = "neusis-carnet-int8/1"
+#: What PyTorch warns when an int8 concatenation joins inputs of different scales (CarNet's skip connections);
+#: it requantises them, and the cost in accuracy is measured (`neusis perception eval`, float against int8:
+#: benchmarks/results/perception-eval-int8-2026-12-21), so the run-time filters this one message.
+CAT_SCALES_WARNING = "All inputs of this cat operator must share the same quantization parameters"
 
 
 def int8_file(weights: Path) -> Path:
@@ -85,9 +89,11 @@ def load_int8(weights: Path) -> nn.Module:
     try:
         script = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
     except (RuntimeError, ValueError) as exc:
-        raise Int8Error(f"{path}: not an int8 CarNet file ({exc})") from None
-    if extra["format"].decode() != INT8_FORMAT:
-        raise Int8Error(f"{path}: not an int8 CarNet file (format {extra['format']!r}, expected {INT8_FORMAT!r})")
+        raise Int8Error(f"{path}: not a TorchScript file this PyTorch ({torch.__version__}) can load ({exc}); "
+                        f"remake it with `neusis train int8 --weights {weights}`") from None
+    fmt = extra["format"].decode(errors="replace")
+    if fmt != INT8_FORMAT:
+        raise Int8Error(f"{path}: not an int8 CarNet file (format {fmt or 'missing'!r}, expected {INT8_FORMAT!r})")
     if extra["weights_sha256"].decode() != file_sha256(weights):
         raise Int8Error(f"{path} was made from other weights than {weights}: remake it with "
                         f"`neusis train int8 --weights {weights}`")

@@ -20,7 +20,7 @@ from ..geometry import depth_edges, height_map
 from ..types import Box, box_iou
 from .errors import WeightsError
 from .model import CarNet
-from .quantized import load_int8
+from .quantized import CAT_SCALES_WARNING, load_int8
 
 WEIGHTS_FORMAT = "neusis-carnet/1"
 
@@ -83,9 +83,7 @@ class CarNetRuntime:
         self.int8 = int8_of is not None
         """Whether the network runs in int8 (`tools.carnet.quantized`, from the file beside `int8_of`)."""
         if int8_of is not None:
-            if device != "cpu":
-                raise WeightsError(f"int8 CarNet runs on the CPU only, not on {device!r}")
-            self.model = load_int8(int8_of)  # type: ignore[assignment]
+            self.model = load_int8(int8_of)  # type: ignore[assignment]  # a TorchScript module, same outputs
         self.device = device
         self.meta: dict[str, Any] = dict(state.get("meta", {}))
         self.feature_mean = np.asarray(state["feature_mean"], dtype=np.float32)
@@ -101,8 +99,8 @@ class CarNetRuntime:
         x, h, w = _pad8(x)
         x = x.contiguous(memory_format=torch.channels_last)
         if self.int8:
-            with warnings.catch_warnings():  # int8 concatenation warns of differing scales: measured, see the module
-                warnings.simplefilter("ignore")
+            with warnings.catch_warnings():  # see tools.carnet.quantized on this warning
+                warnings.filterwarnings("ignore", message=CAT_SCALES_WARNING)
                 logits, feats = self.model(x)
         else:
             logits, feats = self.model(x)
@@ -153,6 +151,8 @@ def load_runtime(path: Path, device: str = "cpu", int8: bool = False) -> CarNetR
     if not path.is_file():
         raise WeightsError(f"CarNet weights not found at {path}: train them with `neusis train perception` "
                            "(or choose other backends, e.g. find=classical)")
+    if int8 and device != "cpu":
+        raise ValueError(f"int8 CarNet runs on the CPU only: set the device to 'cpu', not {device!r}")
     state = torch.load(path, map_location="cpu", weights_only=True)
     return CarNetRuntime(state, device=device, int8_of=path if int8 else None)
 
