@@ -306,19 +306,16 @@ def test_server_not_reachable() -> None:
     print(err.value)
 
 
-def test_wrong_vehicle(scenario) -> None:
+@pytest.mark.parametrize("wrong, pattern", [
+    ({"vehicle": "Drone7"}, r"vehicle 'Drone7' is not on the AirSim server at .*settings\.json "
+                            r"'Vehicles'.*Vehicle API for 'Drone7' is not available"),
+    ({"camera": "front"}, r"camera 'front' of vehicle 'Drone1' is not on the AirSim server.*"
+                          r"'Cameras'.*Camera 'front' does not exist"),
+], ids=["vehicle", "camera"])
+def test_wrong_vehicle_or_camera(scenario, wrong: dict[str, str], pattern: str) -> None:
     with LoopbackServer(LoopbackAirSim(scenario, SimConfig(width=W, height=H))) as server:
-        with pytest.raises(AirSimError, match=r"vehicle 'Drone7' is not on the AirSim server at .*settings\.json "
-                                              r"'Vehicles'.*Vehicle API for 'Drone7' is not available") as err:
-            _adapter(server, vehicle="Drone7")
-    print(err.value)
-
-
-def test_wrong_camera(scenario) -> None:
-    with LoopbackServer(LoopbackAirSim(scenario, SimConfig(width=W, height=H))) as server:
-        with pytest.raises(AirSimError, match=r"camera 'front' of vehicle 'Drone1' is not on the AirSim server.*"
-                                              r"'Cameras'.*Camera 'front' does not exist") as err:
-            _adapter(server, camera="front")
+        with pytest.raises(AirSimError, match=pattern) as err:
+            _adapter(server, **wrong)
     print(err.value)
 
 
