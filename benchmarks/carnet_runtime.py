@@ -42,7 +42,7 @@ from neusis.provenance import recorded
 from neusis.run_config import PRESETS
 from tools.carnet.model import CarNet
 from tools.carnet.quantized import CAT_SCALES_WARNING, int8_file
-from tools.carnet.runtime import _pad8, load_runtime, network_input, prepare_for_inference
+from tools.carnet.runtime import load_runtime, network_tensor, prepare_for_inference
 from tools.toolkit import CARNET_WEIGHTS, weights_file
 
 WEIGHTS = weights_file(CARNET_WEIGHTS)
@@ -56,8 +56,7 @@ def inputs(seed: int, n: int) -> list[torch.Tensor]:
     env.reset(scenario)
     frames = list(camera_frames(env, flight_poses(scenario)[:n]))
     env.close()
-    return [_pad8(torch.from_numpy(network_input(f))[None])[0].contiguous(memory_format=torch.channels_last)
-            for f in frames]
+    return [network_tensor(f)[0] for f in frames]
 
 
 def forms(model: torch.nn.Module, example: torch.Tensor, threads: int) -> dict[str, Form]:

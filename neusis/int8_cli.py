@@ -20,7 +20,7 @@ from .run_config import PRESETS
 def calibration_inputs(seeds: list[int], frames_per_seed: int) -> list[torch.Tensor]:
     """Network inputs of frames spread along each seed's scripted flight, the seeds cycling through the
     evaluations' conditions (clear day, fog, rain, snow, dusk, night)."""
-    from tools.carnet.runtime import _pad8, network_input
+    from tools.carnet.runtime import network_tensor
 
     env = make_environment(PRESETS["neusis"])
     out: list[torch.Tensor] = []
@@ -31,9 +31,7 @@ def calibration_inputs(seeds: list[int], frames_per_seed: int) -> list[torch.Ten
             env.reset(scenario)
             poses = flight_poses(scenario)
             step = max(1, len(poses) // frames_per_seed)
-            for f in camera_frames(env, poses[::step][:frames_per_seed]):
-                x = _pad8(torch.from_numpy(network_input(f))[None])[0]
-                out.append(x.contiguous(memory_format=torch.channels_last))
+            out += [network_tensor(f)[0] for f in camera_frames(env, poses[::step][:frames_per_seed])]
     finally:
         env.close()
     return out

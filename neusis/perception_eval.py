@@ -714,7 +714,8 @@ def fit_confusion(seeds: Sequence[int], conditions: Sequence[tuple[str, str]], f
     fitted by `worldmodel.calibration` (smoothing toward the pooled matrix: `pseudo` Laplace counts
     on it, `strength` pseudo-looks per row of a condition)."""
     from mission import TRAINING_SEEDS
-    from worldmodel.calibration import LABELS, TOOLS, file_sha256, fit_rho, icc, smoothed_matrices
+    from mission.io import file_sha256
+    from worldmodel.calibration import LABELS, TOOLS, fit_rho, icc, smoothed_matrices
 
     t_start = time.perf_counter()
     bad = [x for x in seeds if x not in TRAINING_SEEDS]

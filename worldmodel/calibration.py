@@ -33,7 +33,6 @@ other part of the toolkit (the calibration files are found by path).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -43,6 +42,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from mission.io import file_sha256
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
 from tools.toolkit import CARNET_WEIGHTS, WEIGHTS_DIR, calibration_beside
 
@@ -196,14 +196,6 @@ def load_calibration(path: Path | str) -> Calibration:
         raise _fail(path, f"measured for other weights than {beside} (sha256 differs: retrained?)")
     _CACHE[key] = cal
     return cal
-
-
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 # ----------------------------------------------------------------------------------------------- the factory

@@ -12,7 +12,6 @@ the archive), and loaded by `CarNetRuntime` when a configuration asks for it (`N
 from __future__ import annotations
 
 import copy
-import hashlib
 import json
 import warnings
 from collections.abc import Iterable
@@ -21,6 +20,8 @@ from typing import Any
 
 import torch
 from torch import nn
+
+from mission.io import file_sha256
 
 from .errors import Int8Error
 
@@ -34,11 +35,6 @@ CAT_SCALES_WARNING = "All inputs of this cat operator must share the same quanti
 def int8_file(weights: Path) -> Path:
     """Where the int8 form of a weights file lives: `NAME.int8.pt` beside `NAME.pt`."""
     return weights.with_name(f"{weights.stem}.int8.pt")
-
-
-def file_sha256(path: Path) -> str:
-    """The SHA-256 of a file's bytes (hex)."""
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _fx(model: nn.Module, example: torch.Tensor) -> nn.Module:

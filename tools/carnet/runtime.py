@@ -38,6 +38,13 @@ def _pad8(x: torch.Tensor) -> tuple[torch.Tensor, int, int]:
     return (F.pad(x, (0, pw, 0, ph)) if ph or pw else x), h, w
 
 
+def network_tensor(frame: Frame, device: str = "cpu") -> tuple[torch.Tensor, int, int]:
+    """The network's input for a frame (1 x 4 x H' x W', padded to multiples of 8, channels-last) and the
+    frame's own height and width."""
+    x, h, w = _pad8(torch.from_numpy(network_input(frame))[None].to(device))
+    return x.contiguous(memory_format=torch.channels_last), h, w
+
+
 def prepare_for_inference(model: CarNet, device: str = "cpu") -> CarNet:
     """Put the network in its run-time form, in place: eval mode, batch norms folded, channels-last."""
     model.eval()
@@ -77,13 +84,15 @@ class CarNetRuntime:
         if state.get("format") != WEIGHTS_FORMAT:
             raise WeightsError(f"not a CarNet weights file (format {state.get('format')!r}, "
                                f"expected {WEIGHTS_FORMAT!r})")
-        self.model = CarNet(tuple(state["widths"]))  # type: ignore[arg-type]
-        self.model.load_state_dict({k: v.float() for k, v in state["model"].items()})
-        prepare_for_inference(self.model, device)
         self.int8 = int8_of is not None
         """Whether the network runs in int8 (`tools.carnet.quantized`, from the file beside `int8_of`)."""
+        self.model: torch.nn.Module
         if int8_of is not None:
-            self.model = load_int8(int8_of)  # type: ignore[assignment]  # a TorchScript module, same outputs
+            self.model = load_int8(int8_of)  # TorchScript; the float network is not needed
+        else:
+            self.model = CarNet(tuple(state["widths"]))  # type: ignore[arg-type]
+            self.model.load_state_dict({k: v.float() for k, v in state["model"].items()})
+            prepare_for_inference(self.model, device)  # type: ignore[arg-type]
         self.device = device
         self.meta: dict[str, Any] = dict(state.get("meta", {}))
         self.feature_mean = np.asarray(state["feature_mean"], dtype=np.float32)
@@ -95,9 +104,7 @@ class CarNetRuntime:
 
     @torch.inference_mode()
     def _forward(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
-        x = torch.from_numpy(network_input(frame))[None].to(self.device)
-        x, h, w = _pad8(x)
-        x = x.contiguous(memory_format=torch.channels_last)
+        x, h, w = network_tensor(frame, self.device)
         if self.int8:
             with warnings.catch_warnings():  # see tools.carnet.quantized on this warning
                 warnings.filterwarnings("ignore", message=CAT_SCALES_WARNING)
