@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
+import sys
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -35,6 +38,13 @@ class RenderOutput:
 def _mat3(a: np.ndarray, m: np.ndarray) -> np.ndarray:
     """a (N x 3) @ m (3 x 3) without BLAS: OpenBLAS threads fight the render threads."""
     return a[:, 0:1] * m[0] + a[:, 1:2] * m[1] + a[:, 2:3] * m[2]
+
+
+def _lower_priority(nice: int) -> None:
+    """Raise the calling thread's nice value by `nice` (Linux: nice is per thread), at most to 19."""
+    if nice:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + nice))
 
 
 class _ShadowMap:
@@ -130,7 +140,7 @@ class Renderer:
 
     def __init__(self, mesh: SceneMesh, conditions: Conditions, seed: int, world_half: float,
                  street_lamps: np.ndarray | None = None, shadow_resolution_m: float = 0.3,
-                 threads: int = 2) -> None:
+                 threads: int = 2, nice: int = 0) -> None:
         self.conditions = conditions
         self.seed = seed
         self._scene = rtcs.EmbreeScene()
@@ -159,7 +169,9 @@ class Renderer:
         if conditions.street_lights > 0 and street_lamps is not None and len(street_lamps):
             self._lamps = self._lamp_map(street_lamps, world_half)
         self.threads = max(1, threads)
-        self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="neusis-render")
+        self.nice = nice if sys.platform.startswith("linux") else 0  # a per-thread value on Linux only
+        self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="neusis-render",
+                                        initializer=_lower_priority, initargs=(self.nice,))
         self._rays: dict[CameraIntrinsics, np.ndarray] = {}
         self._overlays: dict[tuple[int, int], _Overlays] = {}
 
@@ -209,7 +221,7 @@ class Renderer:
             out = self._shade(origin, dirs, (r0, r1), layers)
             rgb[r0:r1], depth[r0:r1], seg[r0:r1] = (a.reshape((r1 - r0, w) + a.shape[1:]) for a in out)
 
-        if len(jobs) == 1:
+        if len(jobs) == 1 and not self.nice:
             band(jobs[0])
         else:
             list(self._pool.map(band, jobs))

@@ -38,6 +38,9 @@ class SimConfig(BaseModel):
     sensor_noise: bool = True
     shadow_resolution_m: float = Field(0.3, gt=0.05, le=5)
     render_threads: int = Field(2, ge=1, le=64)
+    render_nice: int = Field(0, ge=0, le=19, description="added to the render threads' nice value (Linux; "
+                             "elsewhere ignored): they yield the cores to the agent's tools while the loop renders "
+                             "the next frame ahead; pixels do not change")
     physics_dt_s: float = Field(0.05, gt=0, le=0.1)
     uav: UAVLimits = UAVLimits()
 
@@ -96,7 +99,7 @@ class BuiltinSimulator:
                                                      scenario.world.seed)
         self._renderer = Renderer(self.mesh, self.conditions, scenario.world.seed, scenario.world.size_m / 2,
                                   street_lamps(self.world.layout), self.config.shadow_resolution_m,
-                                  self.config.render_threads)
+                                  self.config.render_threads, self.config.render_nice)
         self._maps = prior_maps(self.world.layout)
         s = scenario.mission.start
         self._kozs = KOZWatch(scenario.mission.kozs, s.x, s.y)

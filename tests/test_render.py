@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import sys
 from typing import Any
 
 import numpy as np
@@ -251,6 +253,37 @@ def test_rendering_is_deterministic_per_frame_index(weather: str) -> None:
     finally:
         a.close()
         b.close()
+
+
+def _thread_nices() -> list[int]:
+    """The nice value of every thread of this process (Linux, /proc/self/task/*/stat field 19)."""
+    out = []
+    for tid in os.listdir("/proc/self/task"):
+        with open(f"/proc/self/task/{tid}/stat") as fh:
+            out.append(int(fh.read().rsplit(")", 1)[1].split()[16]))
+    return out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="nice is per thread on Linux only")
+@pytest.mark.parametrize("threads", [1, 2])
+def test_lower_render_priority_keeps_pixels_and_lowers_only_the_render_threads(threads: int) -> None:
+    scen = scenario([car("car1", "suv", "yellow", 3.0, 2.0, 0.3)], weather="rain")
+    cam = mission.CameraPose.from_angles(-5.0, -5.0, 12.0, 0.7, -0.9)
+    base = os.getpriority(os.PRIO_PROCESS, 0)
+    plain = BuiltinSimulator(NOISY.model_copy(update={"render_threads": threads}))
+    nice = BuiltinSimulator(NOISY.model_copy(update={"render_threads": threads, "render_nice": 7}))
+    try:
+        before = _thread_nices()
+        plain.reset(scen)
+        nice.reset(scen)
+        fa, fb = plain.render(cam), nice.render(cam)
+        assert np.array_equal(fa.rgb, fb.rgb) and np.array_equal(fa.depth, fb.depth) and np.array_equal(fa.seg, fb.seg)
+        after = _thread_nices()
+        assert sorted(after).count(min(19, base + 7)) - sorted(before).count(min(19, base + 7)) == threads
+        assert os.getpriority(os.PRIO_PROCESS, 0) == base  # the calling thread keeps its priority
+    finally:
+        plain.close()
+        nice.close()
 
 
 # ------------------------------------------------------------------------------------------------ weather
