@@ -37,8 +37,13 @@ def pixel_rays(intrinsics: CameraIntrinsics, region: Region | None = None) -> np
 def backproject(camera: CameraPose, intrinsics: CameraIntrinsics, u: np.ndarray, v: np.ndarray,
                 depth: np.ndarray) -> np.ndarray:
     """ENU points (shape of u + (3,)) of the centres of pixels (u, v) at planar depths `depth` (m; NaN stays NaN)."""
+    return backproject_rays(camera, rays(intrinsics, u, v), depth)
+
+
+def backproject_rays(camera: CameraPose, camera_rays: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """ENU points (shape of depth + (3,)) along camera-frame rays (z = 1, as `rays` gives) at planar depths."""
     d = np.asarray(depth, dtype=np.float64)
-    return camera.position + (rays(intrinsics, u, v) * d[..., None]) @ camera.rotation.T
+    return camera.position + (camera_rays * d[..., None]) @ camera.rotation.T
 
 
 def project(camera: CameraPose, intrinsics: CameraIntrinsics, points: np.ndarray,

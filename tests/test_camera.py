@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 from mission.camera import backproject, pixel_grid, pixel_rays, project
 from mission.frame import CameraIntrinsics, CameraPose
 from sim import BuiltinSimulator, SimConfig
+from tools.geometry import pixel_points
 
 from tests.scenes import bare_scenario
 
@@ -136,3 +137,13 @@ def test_rendered_depth_back_projects_onto_the_ground(bare: BuiltinSimulator, x:
     points = backproject(frame.camera, frame.intrinsics, u[ground], v[ground], frame.depth[ground])
     depth = frame.depth[ground].astype(np.float64)
     assert np.all(np.abs(points[:, 2]) < 1e-3 + 1e-5 * depth), f"max |z| {np.abs(points[:, 2]).max():.2e}"
+
+
+@settings(max_examples=25, deadline=None)
+@given(x=st.floats(-30, 30), y=st.floats(-30, 30), z=st.floats(3, 40), yaw=angles, pitch=st.floats(-1.5, 0.3))
+def test_whole_frame_points_equal_those_of_the_whole_frame_region(bare: BuiltinSimulator, x: float, y: float,
+                                                                  z: float, yaw: float, pitch: float) -> None:
+    """The whole-frame path of `pixel_points` (cached rays) gives the bits of the region path, sky included."""
+    frame = bare.render(CameraPose.from_angles(x, y, z, yaw, pitch))
+    k = frame.intrinsics
+    assert np.array_equal(pixel_points(frame), pixel_points(frame, (0, 0, k.width, k.height)), equal_nan=True)

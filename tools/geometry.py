@@ -2,14 +2,27 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
-from mission.camera import Region, backproject, pixel_grid
-from mission.frame import Frame
+from mission.camera import Region, backproject, backproject_rays, pixel_grid, pixel_rays
+from mission.frame import CameraIntrinsics, Frame
+
+
+@lru_cache(maxsize=4)
+def _frame_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
+    """The rays of every pixel of an image (read-only): the same for every frame of a camera."""
+    out = pixel_rays(intrinsics)
+    out.setflags(write=False)
+    return out
 
 
 def pixel_points(frame: Frame, region: Region | None = None) -> np.ndarray:
     """ENU point (h x w x 3) of every pixel of `region` (x0, y0, x1, y1; default whole frame); NaN for sky."""
+    if region is None:
+        d = frame.depth.astype(np.float64)
+        return backproject_rays(frame.camera, _frame_rays(frame.intrinsics), np.where(np.isfinite(d), d, np.nan))
     u, v = pixel_grid(frame.intrinsics, region)
     d = frame.depth[v, u].astype(np.float64)
     d = np.where(np.isfinite(d), d, np.nan)

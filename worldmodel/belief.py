@@ -59,7 +59,9 @@ class CoverageMap:
         if self.max_ground_m is not None:
             keep &= np.hypot(rel[:, 0], rel[:, 1]) <= self.max_ground_m
         iy, ix, inside = self._index(pts[keep])
-        return np.unique(np.stack([iy[inside], ix[inside]], axis=1), axis=0)
+        n = self.seen.shape[1]
+        flat = np.unique(iy[inside] * n + ix[inside])  # the order of np.unique(..., axis=0) on (iy, ix), faster
+        return np.stack([flat // n, flat % n], axis=1)
 
     def _index(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The cell (iy, ix) holding each ENU point (only x, y are read), and whether it lies on the map."""
