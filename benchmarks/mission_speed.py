@@ -8,6 +8,9 @@ Each component's time is its seconds summed over the runs, per frame and as a sh
 time. When the loop steps ahead (`step_ahead`, the default) rendering runs while the sandbox worker
 runs the tools, so the shares can add up to more than 100 %; the overlap is that excess. Run the
 bench with `--workers 1` for wall times that are not shared with another mission.
+With several configurations, each one's wall time is also divided by the first one's on the same
+scenarios (the bench alternates them, so a pair ran minutes apart): the median ratio and on how many
+scenarios it was faster.
 """
 
 from __future__ import annotations
@@ -62,6 +65,20 @@ def summary(metrics: list[dict[str, Any]]) -> list[str]:
             "  per run: " + ", ".join(f"{m['scenario_seed']} {m['wall_s']:.1f} s" for m in metrics)]
 
 
+def paired(first: list[dict[str, Any]], other: list[dict[str, Any]]) -> str:
+    """One configuration's wall time over the first one's, scenario by scenario (seed, weather, time of day)."""
+    def key(m: dict[str, Any]) -> tuple[Any, ...]:
+        return m["scenario_seed"], m.get("weather"), m.get("time_of_day")
+
+    base = {key(m): m["wall_s"] for m in first}
+    ratios = [m["wall_s"] / base[key(m)] for m in other if key(m) in base and base[key(m)] > 0]
+    if not ratios:
+        return "  paired: no scenario in common with the first configuration"
+    return (f"  paired wall time / the first configuration's on {len(ratios)} scenarios: median "
+            f"{statistics.median(ratios):.3f} (range {min(ratios):.2f}-{max(ratios):.2f}), faster on "
+            f"{sum(r < 1 for r in ratios)} of {len(ratios)}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("bench", type=Path, help="a `neusis bench --out` directory")
@@ -71,9 +88,12 @@ def main() -> None:
     if not found:
         ap.error(f"{args.bench}: no finished run (runs/*/*/metrics.json)")
     with recorded(args.out, "Whole missions: wall time"):
-        for name, metrics in found.items():
+        first = next(iter(found.values()))
+        for i, (name, metrics) in enumerate(found.items()):
             print(name)
             print("\n".join(summary(metrics)))
+            if i:
+                print(paired(first, metrics))
 
 
 if __name__ == "__main__":
