@@ -41,9 +41,9 @@ from neusis.flights import camera_frames, flight_poses
 from neusis.provenance import recorded
 from neusis.run_config import PRESETS
 from tools.carnet.model import CarNet
-from tools.carnet.quantized import CAT_SCALES_WARNING, int8_file
+from tools.carnet.quantized import CAT_SCALES_WARNING
 from tools.carnet.runtime import load_runtime, network_tensor, prepare_for_inference
-from tools.toolkit import CARNET_WEIGHTS, weights_file
+from tools.toolkit import CARNET_WEIGHTS, int8_file, weights_file
 
 WEIGHTS = weights_file(CARNET_WEIGHTS)
 Form = Callable[[torch.Tensor], tuple[np.ndarray, np.ndarray]]

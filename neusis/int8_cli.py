@@ -39,8 +39,9 @@ def calibration_inputs(seeds: list[int], frames_per_seed: int) -> list[torch.Ten
 
 def cmd_int8(args: argparse.Namespace) -> int:
     from tools.carnet.errors import WeightsError
-    from tools.carnet.quantized import int8_file, quantize, save_int8
+    from tools.carnet.quantized import quantize, save_int8
     from tools.carnet.runtime import load_runtime
+    from tools.toolkit import int8_file
 
     bad = [s for s in args.seeds if s not in TRAINING_SEEDS]
     if bad:

@@ -24,7 +24,7 @@ from sim.environment import BUILTIN_ENVIRONMENT
 from reasoner.clients import LLMSettings
 from reasoner.sandbox import SandboxConfig
 from tools.backends.oracle import OracleOptions
-from tools.toolkit import CARNET_WEIGHTS, ToolConfig, calibration_beside, weights_file
+from tools.toolkit import CARNET_WEIGHTS, ToolConfig, calibration_beside, int8_file, weights_file
 from worldmodel import WorldModelConfig
 from worldmodel.calibration import CALIBRATIONS
 
@@ -138,12 +138,17 @@ class RunConfig(BaseModel):
                           modules=list(self.tools.modules))
 
     def classifier_weights(self) -> Path | None:
-        """The CarNet weights the colour and type classifiers load (None when neither is `neural`).
+        """The CarNet weights file the colour and type classifiers load (None when neither is `neural`): their
+        `weights`, or its int8 form (`NAME.int8.pt`) with `int8`.
 
-        Raises ConfigError when they load different weights (one calibration file measures both)."""
+        Raises ConfigError when they load different files (one calibration file measures both)."""
         cfg = self.tool_config()
-        weights = {weights_file(str(cfg.options.get(f"{t}/neural", {}).get("weights", CARNET_WEIGHTS)))
-                   for t in ("classify_object_attributes", "classify_object_types") if cfg.backends.get(t) == "neural"}
+        weights = set()
+        for t in ("classify_object_attributes", "classify_object_types"):
+            if cfg.backends.get(t) == "neural":
+                options = cfg.options.get(f"{t}/neural", {})
+                path = weights_file(str(options.get("weights", CARNET_WEIGHTS)))
+                weights.add(int8_file(path) if options.get("int8") else path)
         if len(weights) > 1:
             raise ConfigError(f"{self.name}: the colour and type classifiers load different CarNet weights "
                               f"({', '.join(sorted(map(str, weights)))}); one calibration file measures both")
@@ -174,6 +179,10 @@ PRESETS: dict[str, RunConfig] = {c.name: c for c in (
     _preset("baseline", "the paper's first row: lawnmower planner, weak perception, bbox-centre projection, no "
             "tracking, no world model", "none", perception="weak", projection="bbox_center", tracking=False,
             planner="lawnmower"),
+    _preset("neusis-int8", "the full system with CarNet quantised to int8 (tools/weights/carnet.int8.pt, with its "
+            "own colour/type calibration beside it): the float network's accuracy, faster on the CPU",
+            tools=ToolConfig(options={f"{t}/neural": {"int8": True} for t, b in _PERCEPTION["default"].items()
+                                      if b == "neural"})),
     _preset("default-nowm", "CarNet perception, point cloud, tracking, no world model", "none"),
     _preset("default-bbox", "CarNet perception with bbox-centre projection, Bayesian world model",
             projection="bbox_center"),

@@ -267,6 +267,24 @@ def test_other_carnet_weights_bring_their_own_calibration(tmp_path, monkeypatch)
     assert PRESETS["weak-wm"].classifier_weights() is None
 
 
+def test_int8_classifiers_bring_their_own_calibration(tmp_path):
+    from neusis.run_config import ConfigError, RunConfig
+    from tools import ToolConfig
+
+    weights = tmp_path / "net.pt"
+    both = {f"{t}/neural": {"weights": str(weights), "int8": True}
+            for t in ("classify_object_attributes", "classify_object_types")}
+    cfg = RunConfig(name="int8", tools=ToolConfig(options=both))
+    assert cfg.classifier_weights() == tmp_path / "net.int8.pt"
+    assert cfg.calibration_files()["default"] == tmp_path / "net.int8.confusion.json"
+    shipped = RunConfig(name="shipped-int8", tools=ToolConfig(options={
+        f"{t}/neural": {"int8": True} for t in ("classify_object_attributes", "classify_object_types")}))
+    assert shipped.calibration_files()["default"].name == "carnet.int8.confusion.json"  # not the float file
+    half = {**both, "classify_object_types/neural": {"weights": str(weights)}}
+    with pytest.raises(ConfigError, match="different CarNet weights"):
+        RunConfig(name="half", tools=ToolConfig(options=half)).calibration_files()
+
+
 def test_fit_confusion_writes_beside_the_weights_it_measures(tmp_path, monkeypatch, capsys):
     import argparse
 

@@ -24,6 +24,11 @@ def weights_file(name: str, weights_dir: Path = WEIGHTS_DIR) -> Path:
     return path if path.is_absolute() else weights_dir / path
 
 
+def int8_file(weights: Path) -> Path:
+    """Where the int8 form of a weights file lives: `NAME.int8.pt` beside `NAME.pt`."""
+    return weights.with_name(f"{weights.stem}.int8.pt")
+
+
 def calibration_beside(weights: Path) -> Path:
     """The attribute calibration that belongs to a weights file: beside it, `NAME.confusion.json`."""
     return weights.with_suffix(".confusion.json")

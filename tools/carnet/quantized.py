@@ -23,6 +23,7 @@ from torch import nn
 
 from mission.io import file_sha256
 
+from ..toolkit import int8_file
 from .errors import Int8Error
 
 INT8_FORMAT = "neusis-carnet-int8/1"
@@ -30,11 +31,6 @@ INT8_FORMAT = "neusis-carnet-int8/1"
 #: it requantises them, and the cost in accuracy is measured (`neusis perception eval`, float against int8:
 #: benchmarks/results/perception-eval-int8-2026-12-21), so the run-time filters this one message.
 CAT_SCALES_WARNING = "All inputs of this cat operator must share the same quantization parameters"
-
-
-def int8_file(weights: Path) -> Path:
-    """Where the int8 form of a weights file lives: `NAME.int8.pt` beside `NAME.pt`."""
-    return weights.with_name(f"{weights.stem}.int8.pt")
 
 
 def _fx(model: nn.Module, example: torch.Tensor) -> nn.Module:
