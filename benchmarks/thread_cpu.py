@@ -1,0 +1,83 @@
+"""CPU time of every thread of a command's process tree (Linux /proc), to see which threads keep the cores busy.
+
+    .venv/bin/python benchmarks/thread_cpu.py [--out FILE] -- .venv/bin/neusis run --seed 50003 --config CONFIG --out DIR
+
+Samples /proc/PID/task/TID/stat of the command and its descendants every 0.2 s and keeps each thread's
+last user + system time, so a thread that ends between samples loses at most its last 0.2 s. Prints the
+wall time, the CPU time of all threads, their ratio (cores busy on average) and each thread's CPU time,
+per process (the mission's main process and the sandbox worker, `python -m reasoner.worker`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from neusis.provenance import recorded
+
+_TICK = os.sysconf("SC_CLK_TCK")
+
+
+def _tree(pid: int) -> list[int]:
+    """The process and its descendants (those alive now)."""
+    out = [pid]
+    try:
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{tid}/children") as fh:
+                for child in fh.read().split():
+                    out += _tree(int(child))
+    except (FileNotFoundError, ProcessLookupError):
+        pass
+    return out
+
+
+def _sample(pids: list[int], last: dict[tuple[int, int], tuple[str, float]]) -> None:
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/cmdline") as fh:
+                cmd = fh.read().replace("\0", " ").strip()
+            for tid in os.listdir(f"/proc/{pid}/task"):
+                with open(f"/proc/{pid}/task/{tid}/stat") as fh:
+                    fields = fh.read().rsplit(")", 1)[1].split()
+                last[(pid, int(tid))] = (cmd, (int(fields[11]) + int(fields[12])) / _TICK)
+        except (FileNotFoundError, ProcessLookupError, ValueError):
+            continue
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", type=Path, help="also write what is printed to this results file, with date, machine and command")
+    ap.add_argument("command", nargs=argparse.REMAINDER, help="the command to run (after --)")
+    args = ap.parse_args()
+    command = args.command[1:] if args.command[:1] == ["--"] else args.command
+    if not command:
+        ap.error("no command given (put it after --)")
+    last: dict[tuple[int, int], tuple[str, float]] = {}
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(command)
+    while proc.poll() is None:
+        _sample(_tree(proc.pid), last)
+        time.sleep(0.2)
+    wall = time.perf_counter() - t0
+    with recorded(args.out, "CPU time per thread"):
+        total = sum(cpu for _, cpu in last.values())
+        print(f"command: {' '.join(command)} (exit {proc.returncode})")
+        print(f"wall {wall:.1f} s, CPU {total:.1f} s over all threads: {total / wall:.2f} cores busy on average")
+        by_process: dict[int, list[tuple[float, int]]] = {}
+        names: dict[int, str] = {}
+        for (pid, tid), (cmd, cpu) in last.items():
+            by_process.setdefault(pid, []).append((cpu, tid))
+            names[pid] = cmd
+        for pid, threads in sorted(by_process.items(), key=lambda kv: -sum(c for c, _ in kv[1])):
+            busy = sorted((t for t in threads if t[0] >= 0.05), reverse=True)
+            print(f"process {pid} ({names[pid][:70]}): {sum(c for c, _ in threads):.1f} s; threads: "
+                  + ", ".join(f"{'main' if tid == pid else tid} {cpu:.1f} s" for cpu, tid in busy))
+    sys.exit(proc.returncode)
+
+
+if __name__ == "__main__":
+    main()
