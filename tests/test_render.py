@@ -255,12 +255,15 @@ def test_rendering_is_deterministic_per_frame_index(weather: str) -> None:
         b.close()
 
 
-def _thread_nices() -> list[int]:
-    """The nice value of every thread of this process (Linux, /proc/self/task/*/stat field 19)."""
-    out = []
+def _thread_nices() -> dict[int, int]:
+    """Thread id -> nice value of every thread of this process (Linux, /proc/self/task/*/stat field 19)."""
+    out = {}
     for tid in os.listdir("/proc/self/task"):
-        with open(f"/proc/self/task/{tid}/stat") as fh:
-            out.append(int(fh.read().rsplit(")", 1)[1].split()[16]))
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as fh:
+                out[int(tid)] = int(fh.read().rsplit(")", 1)[1].split()[16])
+        except FileNotFoundError:  # a thread (another test's pool) that ended since the listing
+            continue
     return out
 
 
@@ -278,8 +281,8 @@ def test_lower_render_priority_keeps_pixels_and_lowers_only_the_render_threads(t
         nice.reset(scen)
         fa, fb = plain.render(cam), nice.render(cam)
         assert np.array_equal(fa.rgb, fb.rgb) and np.array_equal(fa.depth, fb.depth) and np.array_equal(fa.seg, fb.seg)
-        after = _thread_nices()
-        assert sorted(after).count(min(19, base + 7)) - sorted(before).count(min(19, base + 7)) == threads
+        new = {tid: n for tid, n in _thread_nices().items() if tid not in before}
+        assert sum(n == min(19, base + 7) for n in new.values()) == threads  # the niced renderer's threads only
         assert os.getpriority(os.PRIO_PROCESS, 0) == base  # the calling thread keeps its priority
     finally:
         plain.close()
