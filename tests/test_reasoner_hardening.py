@@ -334,10 +334,18 @@ def _env() -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(ROOT)}
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT back to its default, so that Python installs KeyboardInterrupt for it.
+    A shell's background job (`pytest ... &` in a script) inherits SIGINT ignored, and then Python leaves it
+    ignored: `interrupt_main` does nothing and a SIGINT is dropped, as for any process started that way."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _stop_when_asked(cmd: list[str], asked, sig: int, limit_s: float = 10.0) -> tuple[int, float, str]:
-    """Run `cmd`, send `sig` once `asked()` is true, and return its exit code, the seconds it took to exit after
-    the signal, and its stderr."""
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    """Run `cmd` (with SIGINT at its default, whatever this process inherited), send `sig` once `asked()` is
+    true, and return its exit code, the seconds it took to exit after the signal, and its stderr."""
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
     try:
         deadline = time.monotonic() + 30
         while not asked() and time.monotonic() < deadline:
