@@ -3,9 +3,9 @@
     .venv/bin/python benchmarks/thread_cpu.py [--out FILE] -- .venv/bin/neusis run --seed 50003 --config CONFIG --out DIR
 
 Samples /proc/PID/task/TID/stat of the command and its descendants every 0.2 s and keeps each thread's
-last user + system time, so a thread that ends between samples loses at most its last 0.2 s. Prints the
-wall time, the CPU time of all threads, their ratio (cores busy on average) and each thread's CPU time,
-per process (the mission's main process and the sandbox worker, `python -m reasoner.worker`).
+last user and system time, so a thread that ends between samples loses at most its last 0.2 s. Prints the
+wall time, the CPU time of all threads (and its part in the kernel), their ratio (cores busy on average)
+and each thread's CPU time, per process, a thread's kernel seconds after its "/" (the mission's main process and the sandbox worker, `python -m reasoner.worker`).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def _tree(pid: int) -> list[int]:
     return out
 
 
-def _sample(pids: list[int], last: dict[tuple[int, int], tuple[str, float]]) -> None:
+def _sample(pids: list[int], last: dict[tuple[int, int], tuple[str, float, float]]) -> None:
     for pid in pids:
         try:
             with open(f"/proc/{pid}/cmdline") as fh:
@@ -43,7 +43,7 @@ def _sample(pids: list[int], last: dict[tuple[int, int], tuple[str, float]]) -> 
             for tid in os.listdir(f"/proc/{pid}/task"):
                 with open(f"/proc/{pid}/task/{tid}/stat") as fh:
                     fields = fh.read().rsplit(")", 1)[1].split()
-                last[(pid, int(tid))] = (cmd, (int(fields[11]) + int(fields[12])) / _TICK)
+                last[(pid, int(tid))] = (cmd, int(fields[11]) / _TICK, int(fields[12]) / _TICK)
         except (FileNotFoundError, ProcessLookupError, ValueError):
             continue
 
@@ -56,7 +56,7 @@ def main() -> None:
     command = args.command[1:] if args.command[:1] == ["--"] else args.command
     if not command:
         ap.error("no command given (put it after --)")
-    last: dict[tuple[int, int], tuple[str, float]] = {}
+    last: dict[tuple[int, int], tuple[str, float, float]] = {}
     t0 = time.perf_counter()
     proc = subprocess.Popen(command)
     while proc.poll() is None:
@@ -64,18 +64,21 @@ def main() -> None:
         time.sleep(0.2)
     wall = time.perf_counter() - t0
     with recorded(args.out, "CPU time per thread"):
-        total = sum(cpu for _, cpu in last.values())
+        total = sum(user + system for _, user, system in last.values())
+        kernel = sum(system for _, _, system in last.values())
         print(f"command: {' '.join(command)} (exit {proc.returncode})")
-        print(f"wall {wall:.1f} s, CPU {total:.1f} s over all threads: {total / wall:.2f} cores busy on average")
-        by_process: dict[int, list[tuple[float, int]]] = {}
+        print(f"wall {wall:.1f} s, CPU {total:.1f} s over all threads ({kernel:.1f} s of it in the kernel): "
+              f"{total / wall:.2f} cores busy on average")
+        by_process: dict[int, list[tuple[float, float, int]]] = {}
         names: dict[int, str] = {}
-        for (pid, tid), (cmd, cpu) in last.items():
-            by_process.setdefault(pid, []).append((cpu, tid))
+        for (pid, tid), (cmd, user, system) in last.items():
+            by_process.setdefault(pid, []).append((user + system, system, tid))
             names[pid] = cmd
-        for pid, threads in sorted(by_process.items(), key=lambda kv: -sum(c for c, _ in kv[1])):
+        for pid, threads in sorted(by_process.items(), key=lambda kv: -sum(c for c, _, _ in kv[1])):
             busy = sorted((t for t in threads if t[0] >= 0.05), reverse=True)
-            print(f"process {pid} ({names[pid][:70]}): {sum(c for c, _ in threads):.1f} s; threads: "
-                  + ", ".join(f"{'main' if tid == pid else tid} {cpu:.1f} s" for cpu, tid in busy))
+            print(f"process {pid} ({names[pid][:70]}): {sum(c for c, _, _ in threads):.1f} s "
+                  f"({sum(k for _, k, _ in threads):.1f} s kernel); threads: "
+                  + ", ".join(f"{'main' if tid == pid else tid} {cpu:.1f}/{k:.1f} s" for cpu, k, tid in busy))
     sys.exit(proc.returncode)
 
 

@@ -40,6 +40,12 @@ log = logging.getLogger("neusis.sandbox")
 #: The worker's module, run as `python -m` (not imported here: runpy would then execute it twice).
 WORKER_MODULE = f"{__package__}.worker"
 
+#: Thread-pool settings of the worker's libraries (the caller's environment overrides them). Idle threads must
+#: not spin on the cores the simulator renders with: OpenMP (torch) waits passively, and OpenCV runs in the
+#: calling thread, since its pool's idle threads wait in a sched_yield loop; on the default 300 s mission that
+#: loop cost the worker 22 of its 61 s of CPU, 14 s of them in the kernel (issue 16, 2026-12-22).
+WORKER_THREAD_ENV = {"OMP_WAIT_POLICY": "PASSIVE", "OPENCV_FOR_THREADS_NUM": "1"}
+
 
 class SandboxError(RuntimeError):
     """The sandbox itself failed (the worker could not start, or died)."""
@@ -70,8 +76,7 @@ class WorkerProcess:
             with Listener(address, family="AF_UNIX", authkey=key) as listener:
                 # the worker imports what this process can (plugin tool modules included)
                 path = os.pathsep.join(p for p in sys.path if p)
-                env = {"OMP_WAIT_POLICY": "PASSIVE",  # idle OpenMP threads must not spin on cores the parent needs
-                       **os.environ, KEY_ENV: key.hex(), "PYTHONPATH": path}
+                env = {**WORKER_THREAD_ENV, **os.environ, KEY_ENV: key.hex(), "PYTHONPATH": path}
                 if self._frames is None:
                     self._frames = FrameWriter()
                 self._proc = subprocess.Popen([sys.executable, "-P", "-m", WORKER_MODULE, address], env=env,

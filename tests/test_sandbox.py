@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 from collections.abc import Iterator
 
@@ -118,6 +119,24 @@ def test_the_worker_module_starts_cleanly_as_its_own_entry_point(capfd) -> None:
     with Sandbox(config=SandboxConfig()) as sb:
         assert sb.load({"p": program()}) == {"p": None} and sb.worker_pid is not None
     assert "Warning" not in capfd.readouterr().err  # e.g. runpy's "found in sys.modules ... prior to execution"
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/environ"), reason="reads the worker's environment from /proc")
+def test_the_worker_keeps_its_libraries_idle_threads_off_the_cores(monkeypatch) -> None:
+    """OpenMP waits passively and OpenCV runs in the calling thread (its pool's idle threads spin in sched_yield),
+    unless the caller's environment says otherwise."""
+    monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)
+    monkeypatch.setenv("OPENCV_FOR_THREADS_NUM", "3")
+    with Sandbox(config=SandboxConfig()) as sb:
+        assert sb.load({"p": program()}) == {"p": None} and sb.worker_pid is not None
+        with open(f"/proc/{sb.worker_pid}/environ", "rb") as fh:
+            env = dict(kv.split(b"=", 1) for kv in fh.read().split(b"\0") if b"=" in kv)
+    assert env[b"OMP_WAIT_POLICY"] == b"PASSIVE" and env[b"OPENCV_FOR_THREADS_NUM"] == b"3"
+    monkeypatch.delenv("OPENCV_FOR_THREADS_NUM")
+    with Sandbox(config=SandboxConfig()) as sb:
+        sb.load({"p": program()})
+        with open(f"/proc/{sb.worker_pid}/environ", "rb") as fh:
+            assert b"OPENCV_FOR_THREADS_NUM=1" in fh.read().split(b"\0")
 
 
 def test_traced_runs_cross_the_wire_from_a_worker(real_frame):
