@@ -1,9 +1,11 @@
 """Wall time of whole missions from a `neusis bench` directory: median and worst, frames per second, component shares.
 
     .venv/bin/neusis bench --seeds 50000..50011 --configs benchmarks/configs/neusis-full-300s.toml --out runs/perf
-    .venv/bin/python benchmarks/mission_speed.py runs/perf [--out FILE]
+    .venv/bin/python benchmarks/mission_speed.py runs/perf [MORE_BENCH_DIRS ...] [--out FILE]
 
-Reads every run's `metrics.json` (`wall_s`, `frames`, `mission_time_s`, `component_s`, `peak_rss_mb`).
+Reads every run's `metrics.json` (`wall_s`, `frames`, `mission_time_s`, `component_s`, `peak_rss_mb`, `cpu_s`).
+With several directories (e.g. the same configuration run by two versions of the code, alternating), each
+directory's configurations are named `DIR: CONFIG`.
 Each component's time is its seconds summed over the runs, per frame and as a share of the summed wall
 time. When the loop steps ahead (`step_ahead`, the default) rendering runs while the sandbox worker
 runs the tools, so the shares can add up to more than 100 %; the overlap is that excess. Run the
@@ -25,13 +27,13 @@ from neusis.provenance import recorded
 from neusis.run_cli import COMPLETE
 
 
-def runs(bench: Path) -> dict[str, list[dict[str, Any]]]:
-    """Configuration name -> the metrics of its finished runs."""
+def runs(bench: Path, prefix: str = "") -> dict[str, list[dict[str, Any]]]:
+    """Configuration name (after `prefix`) -> the metrics of its finished runs."""
     out: dict[str, list[dict[str, Any]]] = {}
     for path in sorted(bench.glob("runs/*/*/metrics.json")):
         m = json.loads(path.read_text())
         if m.get("status") in COMPLETE:
-            out.setdefault(m.get("config", path.parent.parent.name), []).append(m)
+            out.setdefault(prefix + m.get("config", path.parent.parent.name), []).append(m)
     return out
 
 
@@ -55,6 +57,13 @@ def summary(metrics: list[dict[str, Any]]) -> list[str]:
     memory = (f"  peak RSS (MiB, main + sandbox worker): median {statistics.median(r['total'] for r in rss):.0f}, "
               f"worst {max(r['total'] for r in rss):.0f} (main worst {max(r['main'] or 0 for r in rss):.0f}, "
               f"worker worst {max(r['worker'] or 0 for r in rss):.0f})" if rss else "  peak RSS: not recorded")
+    cpu = [m["cpu_s"] for m in metrics if m.get("cpu_s")]
+    processor = (f"  CPU (s, main + sandbox worker): median {statistics.median(c['total'] for c in cpu):.1f} "
+                 f"(main {statistics.median(c['main'] or 0 for c in cpu):.1f}, worker "
+                 f"{statistics.median(c['worker'] or 0 for c in cpu):.1f}, in the kernel "
+                 f"{statistics.median(c['kernel'] for c in cpu):.1f}), worst {max(c['total'] for c in cpu):.1f}; "
+                 f"{statistics.median(c['total'] / m['wall_s'] for c, m in zip(cpu, metrics)):.2f} cores busy "
+                 f"(median)" if len(cpu) == len(metrics) else "  CPU: not recorded (runs before 2026-12-22)")
     return [f"  runs {len(metrics)}, simulated {statistics.median(sim):.0f} s median ({min(sim):.0f}-{max(sim):.0f} s), "
             f"{statistics.median([m['frames'] for m in metrics]):.0f} frames median",
             f"  wall: median {statistics.median(wall):.1f} s, worst {max(wall):.1f} s, best {min(wall):.1f} s",
@@ -62,6 +71,7 @@ def summary(metrics: list[dict[str, Any]]) -> list[str]:
             f"{1000 / statistics.median(fps):.0f} ms per frame)",
             f"  time per frame: {shares}; {rest_text}",
             memory,
+            processor,
             "  per run: " + ", ".join(f"{m['scenario_seed']} {m['wall_s']:.1f} s" for m in metrics)]
 
 
@@ -70,23 +80,29 @@ def paired(first: list[dict[str, Any]], other: list[dict[str, Any]]) -> str:
     def key(m: dict[str, Any]) -> tuple[Any, ...]:
         return m["scenario_seed"], m.get("weather"), m.get("time_of_day")
 
-    base = {key(m): m["wall_s"] for m in first}
-    ratios = [m["wall_s"] / base[key(m)] for m in other if key(m) in base and base[key(m)] > 0]
-    if not ratios:
-        return "  paired: no scenario in common with the first configuration"
-    return (f"  paired wall time / the first configuration's on {len(ratios)} scenarios: median "
-            f"{statistics.median(ratios):.3f} (range {min(ratios):.2f}-{max(ratios):.2f}), faster on "
-            f"{sum(r < 1 for r in ratios)} of {len(ratios)}")
+    lines = []
+    for what, value in (("wall time", lambda m: m["wall_s"]),
+                        ("CPU time", lambda m: (m.get("cpu_s") or {}).get("total"))):
+        base = {key(m): value(m) for m in first}
+        ratios = [value(m) / base[key(m)] for m in other if base.get(key(m)) and value(m) is not None]
+        if ratios:
+            lines.append(f"  paired {what} / the first configuration's on {len(ratios)} scenarios: median "
+                         f"{statistics.median(ratios):.3f} (range {min(ratios):.2f}-{max(ratios):.2f}), less on "
+                         f"{sum(r < 1 for r in ratios)} of {len(ratios)}")
+    return "\n".join(lines) or "  paired: no scenario in common with the first configuration"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("bench", type=Path, help="a `neusis bench --out` directory")
+    ap.add_argument("bench", type=Path, nargs="+", help="`neusis bench --out` directories")
     ap.add_argument("--out", type=Path, help="also write what is printed to this results file, with date, machine and command")
     args = ap.parse_args()
-    found = runs(args.bench)
-    if not found:
-        ap.error(f"{args.bench}: no finished run (runs/*/*/metrics.json)")
+    found: dict[str, list[dict[str, Any]]] = {}
+    for bench in args.bench:
+        here = runs(bench, f"{bench}: " if len(args.bench) > 1 else "")
+        if not here:
+            ap.error(f"{bench}: no finished run (runs/*/*/metrics.json)")
+        found.update(here)
     with recorded(args.out, "Whole missions: wall time"):
         first = next(iter(found.values()))
         for i, (name, metrics) in enumerate(found.items()):

@@ -32,7 +32,7 @@ from sim import Environment, FlyPath, Hover, Rewindable, StepResult
 from snac import BELIEF_CHANGED, EOI_REPORTED, PLAN_DONE, START, Plan, PlanningState
 from worldmodel import AOIBeliefs, Report, WorldModel
 
-from .memory import mission_peak_rss_mb
+from .process_usage import mission_cpu_s, mission_peak_rss_mb
 
 if TYPE_CHECKING:
     from .agent import Agent
@@ -117,6 +117,8 @@ class RunEnd:
     withdrawn: tuple[Report, ...] = ()
     peak_rss_mb: Mapping[str, float | None] = field(default_factory=dict)
     """Peak resident memory (MiB) of this process, the sandbox worker and both, read as the mission ended."""
+    cpu_s: Mapping[str, float | None] = field(default_factory=dict)
+    """CPU seconds of this process, the sandbox worker, both, and the kernel's part, read as the mission ended."""
 
 
 @runtime_checkable
@@ -331,7 +333,8 @@ class MissionLoop:
         end = RunEnd(scenario, status, reason, error, self._time(), self._frames,
                      tuple(wm.online) if wm is not None else (), offline, loop_s, agent,
                      tuple(wm.withdrawn) if wm is not None else (),
-                     mission_peak_rss_mb(agent.grid.sandbox.worker_pid if agent is not None else None))
+                     mission_peak_rss_mb(worker := agent.grid.sandbox.worker_pid if agent is not None else None),
+                     mission_cpu_s(worker))
         closing = _close_in_background(agent) if agent is not None else None  # stops while the files are written
         try:
             notify_end(self.observers, end)

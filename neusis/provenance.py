@@ -20,6 +20,7 @@ class Provenance:
 
     date: str
     cpu: str
+    cpu_features: str
     cores: int
     memory_gib: float
     system: str
@@ -29,7 +30,7 @@ class Provenance:
 
     def markdown(self) -> str:
         """The facts as a short markdown block (for the top of a results file)."""
-        return (f"- date: {self.date}\n- machine: {self.cores} cores ({self.cpu}), {self.memory_gib:.0f} GiB, "
+        return (f"- date: {self.date}\n- machine: {self.cores} cores ({self.cpu}; {self.cpu_features}), {self.memory_gib:.0f} GiB, "
                 f"{self.system}, Python {self.python}\n- code: {self.commit}\n- command: `{self.command}`\n")
 
 
@@ -46,6 +47,20 @@ def _proc_field(path: str, key: str) -> str | None:
 
 def _cpu_model() -> str:
     return _proc_field("/proc/cpuinfo", "model name") or platform.processor() or platform.machine()
+
+
+#: The vector extensions that decide how fast the networks run: int8 CarNet is twice as fast as float with VNNI
+#: and no faster with AVX2 alone (benchmarks/results/carnet-runtime-2026-12-22.md), so a figure names them.
+SPEED_FLAGS = ("avx2", "fma", "avx512f", "avx512_vnni", "avx_vnni", "amx_int8")
+
+
+def _cpu_features() -> str:
+    """Which of `SPEED_FLAGS` the CPU has, as listed in /proc/cpuinfo ("unknown" where it cannot be read)."""
+    flags = _proc_field("/proc/cpuinfo", "flags")
+    if flags is None:
+        return "unknown CPU features"
+    have = set(flags.split())
+    return " ".join(f for f in SPEED_FLAGS if f in have) or "none of " + " ".join(SPEED_FLAGS)
 
 
 def _memory_gib() -> float:
@@ -86,7 +101,7 @@ def collect(argv: Sequence[str] | None = None) -> Provenance:
     args = list(sys.argv if argv is None else argv)
     return Provenance(
         date=_dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-        cpu=_cpu_model(), cores=len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 0,
+        cpu=_cpu_model(), cpu_features=_cpu_features(), cores=len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 0,
         memory_gib=_memory_gib(), system=f"{platform.system()} {platform.release()}",
         python=platform.python_version(), commit=_commit(Path(__file__).resolve().parent.parent),
         command=_command(args))

@@ -20,6 +20,7 @@ from mission import GeneratorRequest, generate_scenario  # noqa: E402
 from mission.frame import Pose  # noqa: E402
 from mission.maps import PriorMaps  # noqa: E402
 from neusis.loop import LoopObserver, Tick  # noqa: E402
+from neusis.observers.metrics import MACHINE_KEYS  # noqa: E402
 from neusis.run_config import PRESETS, RunConfig  # noqa: E402
 from neusis.runner import MissionRunner  # noqa: E402
 from sim import BuiltinSimulator, EnvironmentSettings, FlyPath, SimConfig, environments  # noqa: E402
@@ -228,7 +229,6 @@ def _timeless(events: list[dict]) -> list[dict]:
     return [{k: v for k, v in e.items() if not k.endswith("_ms")} for e in events]
 
 
-WALL_METRICS = ("wall_s", "frames_per_s", "component_s", "component_share", "peak_rss_mb")
 
 
 @pytest.mark.slow
@@ -266,8 +266,8 @@ def test_mission_equals_builtin(scenario, tmp_path: Path) -> None:
     for a, b in zip(via.ticks, direct.ticks):
         assert a[0] == b[0] and a[2:] == b[2:]  # time, KOZ events, collisions, idle, frame index, pixels
         assert _near(a[1], b[1], 1e-6)
-    assert {k: v for k, v in m_airsim.items() if k not in WALL_METRICS} == \
-        {k: v for k, v in m_builtin.items() if k not in WALL_METRICS}
+    assert {k: v for k, v in m_airsim.items() if k not in MACHINE_KEYS} == \
+        {k: v for k, v in m_builtin.items() if k not in MACHINE_KEYS}
     events = [_timeless([json.loads(line) for line in (tmp_path / d / "events.jsonl").read_text().splitlines()])
               for d in ("airsim", "builtin")]
     assert events[0] == events[1]

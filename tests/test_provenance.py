@@ -23,6 +23,7 @@ def test_the_command_reads_as_typed(argv: list[str], expected: str) -> None:
 def test_a_results_file_states_where_its_figures_come_from(tmp_path: Path) -> None:
     p = collect(["benchmarks/generate.py", "--count", "3"])
     assert re.fullmatch(r"\d{4}-\d\d-\d\d \d\d:\d\d UTC", p.date) and p.cores >= 1 and p.cpu
+    assert p.cpu_features and f"; {p.cpu_features})" in p.markdown()  # the vector extensions that set the speed
     assert p.command.endswith("benchmarks/generate.py --count 3") and p.commit
     out = write_result(tmp_path / "sub" / "r.md", "median 5 ms\n", "Title", ["benchmarks/generate.py"])
     text = out.read_text()
