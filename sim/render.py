@@ -50,7 +50,9 @@ def _lower_priority(nice: int) -> None:
 class _ShadowMap:
     """Orthographic depth map seen from the sun, for shadows on every surface (soft-edged by 2x2 PCF)."""
 
-    def __init__(self, scene: rtcs.EmbreeScene, sun: np.ndarray, half: float, top: float, res: float) -> None:
+    def __init__(self, scene: rtcs.EmbreeScene, sun: np.ndarray, half: float, top: float, res: float,
+                 pool: ThreadPoolExecutor | None = None) -> None:
+        """Cast the map's rays in chunks of rows (bounded memory), on `pool`'s threads when given."""
         s = sun / np.linalg.norm(sun)
         e1 = np.cross(s, [0.0, 0.0, 1.0])
         e1 = e1 / np.linalg.norm(e1) if np.linalg.norm(e1) > 1e-6 else np.array([1.0, 0.0, 0.0])
@@ -66,12 +68,16 @@ class _ShadowMap:
         depth = np.empty(na * nb, dtype=np.float32)
         direction = -s.astype(np.float32)
         rows_per_chunk = max(1, _SHADOW_CHUNK_RAYS // na)
-        for r0 in range(0, nb, rows_per_chunk):  # bounded memory whatever the world size
+
+        def chunk(r0: int) -> None:  # bounded memory whatever the world size
             r1 = min(nb, r0 + rows_per_chunk)
             ga, gb = np.meshgrid(self.a0 + (np.arange(na) + 0.5) * res, self.b0 + (np.arange(r0, r1) + 0.5) * res)
             origins = (ga.reshape(-1, 1) * e1 + gb.reshape(-1, 1) * e2 + cmax * s).astype(np.float32)
             hit = scene.run(origins, np.broadcast_to(direction, origins.shape).copy(), output=1)
             depth[r0 * na:r1 * na] = np.where(hit["primID"] >= 0, cmax - hit["tfar"], -np.inf)
+
+        starts = range(0, nb, rows_per_chunk)
+        list(pool.map(chunk, starts) if pool is not None else map(chunk, starts))  # each chunk its own rows
         self.map = depth.reshape(nb, na)
 
     def shadowed(self, points: np.ndarray, cos_incidence: np.ndarray) -> np.ndarray:
@@ -161,17 +167,18 @@ class Renderer:
         self._unlit = np.concatenate([base * ambient, pad])
         self._base = np.concatenate([base, pad])
         self._ndl = np.concatenate([self._ndl, np.ones(1, dtype=np.float32)])
-        self._shadow = None
-        if conditions.shadows and sun[2] > 0.05:
-            top = float(mesh.triangles[..., 2].max())
-            self._shadow = _ShadowMap(self._scene, sun.astype(np.float64), world_half, top, shadow_resolution_m)
-        self._lamps = None
-        if conditions.street_lights > 0 and street_lamps is not None and len(street_lamps):
-            self._lamps = self._lamp_map(street_lamps, world_half)
         self.threads = max(1, threads)
         self.nice = nice if sys.platform.startswith("linux") else 0  # a per-thread value on Linux only
         self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="neusis-render",
                                         initializer=_lower_priority, initargs=(self.nice,))
+        self._shadow = None
+        if conditions.shadows and sun[2] > 0.05:
+            top = float(mesh.triangles[..., 2].max())
+            self._shadow = _ShadowMap(self._scene, sun.astype(np.float64), world_half, top, shadow_resolution_m,
+                                      self._pool if self.threads > 1 else None)
+        self._lamps = None
+        if conditions.street_lights > 0 and street_lamps is not None and len(street_lamps):
+            self._lamps = self._lamp_map(street_lamps, world_half)
         self._rays: dict[CameraIntrinsics, np.ndarray] = {}
         self._overlays: dict[tuple[int, int], _Overlays] = {}
 

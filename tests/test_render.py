@@ -255,6 +255,25 @@ def test_rendering_is_deterministic_per_frame_index(weather: str) -> None:
         b.close()
 
 
+def test_the_render_threads_share_the_work_without_changing_a_pixel(monkeypatch) -> None:
+    """One render thread or two, with the sun's shadow map cast in many chunks: the same frames, bit for bit."""
+    import sim.render
+
+    monkeypatch.setattr(sim.render, "_SHADOW_CHUNK_RAYS", 4096)  # many chunks, so that both threads cast some
+    scen = scenario([car("car1", "suv", "yellow", 3.0, 2.0, 0.3)], generate=True)
+    cam = mission.CameraPose.from_angles(-5.0, -5.0, 30.0, 0.7, -0.9)
+    one, two = (BuiltinSimulator(NOISY.model_copy(update={"render_threads": n})) for n in (1, 2))
+    try:
+        one.reset(scen)
+        two.reset(scen)
+        fa, fb = one.render(cam), two.render(cam)
+        assert fa.rgb.std() > 0 and np.array_equal(fa.rgb, fb.rgb)
+        assert np.array_equal(fa.depth, fb.depth) and np.array_equal(fa.seg, fb.seg)
+    finally:
+        one.close()
+        two.close()
+
+
 def _thread_nices() -> dict[int, int]:
     """Thread id -> nice value of every thread of this process (Linux, /proc/self/task/*/stat field 19)."""
     out = {}
