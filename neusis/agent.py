@@ -17,7 +17,7 @@ from pathlib import Path
 from grid import Grid
 from mission.descriptions import Description, parse_description
 from mission.schema import Scenario
-from reasoner import ProgramCache, Reasoner, Sandbox
+from reasoner import ProgramCache, Reasoner, Sandbox, WorkerLaunch
 from reasoner.clients import make_client
 from sim import BUILTIN_ENVIRONMENT, Environment, EnvironmentSettings, GroundTruth, environments
 from snac import Footprint, Navigator, Planner, PlannerContext, planners, swath_width
@@ -91,9 +91,10 @@ def parse_descriptions(scenario: Scenario) -> dict[str, Description]:
 
 
 def make_grid(config: RunConfig, descriptions: Mapping[str, Description], resources: ToolResources,
-              cache_dir: str | None = None) -> Grid:
-    """A sandbox with the configuration's tools and a program per EOI from the reasoner (LLM or synthesizer)."""
-    sandbox = Sandbox(config.tool_config(), resources, config.sandbox)
+              cache_dir: str | None = None, launch: WorkerLaunch | None = None) -> Grid:
+    """A sandbox with the configuration's tools and a program per EOI from the reasoner (LLM or synthesizer);
+    `launch`: its worker, started ahead."""
+    sandbox = Sandbox(config.tool_config(), resources, config.sandbox, launch)
     try:
         registry = Registry.discover()
         client = make_client(config.llm, sorted(registry.tools))
@@ -141,10 +142,11 @@ def make_planner(config: RunConfig, scenario: Scenario, env: Environment, naviga
 
 
 def assemble_agent(config: RunConfig, scenario: Scenario, env: Environment, cache_dir: str | None = None,
-                   extra_modules: Sequence[str] = ()) -> Agent:
-    """The whole agent for one mission in an environment that was just reset to the scenario."""
+                   extra_modules: Sequence[str] = (), launch: WorkerLaunch | None = None) -> Agent:
+    """The whole agent for one mission in an environment that was just reset to the scenario; `launch`: the
+    sandbox's worker, started ahead (`reasoner.WorkerLaunch`)."""
     descriptions = parse_descriptions(scenario)
-    grid = make_grid(config, descriptions, tool_resources(config, env), cache_dir)
+    grid = make_grid(config, descriptions, tool_resources(config, env), cache_dir, launch)
     try:
         wm = make_world_model(config, scenario, env, descriptions)
         t0 = time.perf_counter()

@@ -21,6 +21,7 @@ from typing import Any, TextIO
 
 from mission import atomic_write_text, scenario_json
 from mission.schema import Scenario
+from reasoner import WorkerLaunch
 from sim import Environment
 
 from .agent import assemble_agent, make_environment
@@ -189,10 +190,12 @@ class MissionRunner:
         metrics = next(o for o in observers if isinstance(o, MetricsObserver))
         old_signals = self._install_signals()
         env = self.env
+        # the sandbox's worker starts now, so that its imports overlap the environment's reset
+        launch = WorkerLaunch() if c.sandbox.isolation == "process" else None
         try:
             if env is None:
                 env = make_environment(c, self.scenario)
-            loop = MissionLoop(env, lambda s, e: assemble_agent(c, s, e, self.cache_dir, self.extra_modules),
+            loop = MissionLoop(env, lambda s, e: assemble_agent(c, s, e, self.cache_dir, self.extra_modules, launch),
                                observers, LoopSettings(c.camera_hz, c.speed_mps, c.stop_when_all_reported, c.step_ahead),
                                should_stop=self._stopped)
             loop.run(self.scenario)
@@ -201,6 +204,8 @@ class MissionRunner:
         except KeyboardInterrupt:  # stopped before the loop ran (or after it ended): the files still say so
             self._end_unless_ended(observers, metrics, "interrupted", None)
         finally:
+            if launch is not None:
+                launch.close()  # a worker the agent never adopted (adopted, it is the agent's to close)
             self._stop.settle()
             for s, h in old_signals.items():
                 signal.signal(s, h)

@@ -24,16 +24,17 @@ from .framebuffer import readonly
 from .program import EOIQuery, Program, ProgramError
 from .sandbox_config import SandboxConfig
 from .sandbox_tools import build_executor
-from .worker_process import SandboxError, WorkerProcess
+from .worker_process import SandboxError, WorkerLaunch, WorkerProcess
 
-__all__ = ["ExecResult", "Sandbox", "SandboxConfig", "SandboxError", "ToolError"]
+__all__ = ["ExecResult", "Sandbox", "SandboxConfig", "SandboxError", "ToolError", "WorkerLaunch"]
 
 
 class Sandbox:
     """Programs and tools behind one interface, isolated in a worker process (or not: see SandboxConfig)."""
 
     def __init__(self, tools: ToolConfig | None = None, resources: ToolResources | None = None,
-                 config: SandboxConfig | None = None) -> None:
+                 config: SandboxConfig | None = None, launch: WorkerLaunch | None = None) -> None:
+        """`launch`: a worker started ahead (`WorkerLaunch`), adopted at the first request (closed if unused)."""
         self.tools = tools or ToolConfig()
         self.resources = dataclasses.replace(resources or ToolResources(), shared={})
         self.config = config or SandboxConfig()
@@ -41,9 +42,11 @@ class Sandbox:
         self._local_frame: Frame | None = None
         self._worker: WorkerProcess | None = None
         if self.config.isolation == "none":
+            if launch is not None:
+                launch.close()
             self._local = build_executor(self.tools, self.resources, self.config)
         else:
-            self._worker = WorkerProcess(self.tools, self.resources, self.config)
+            self._worker = WorkerProcess(self.tools, self.resources, self.config, launch)
 
     def close(self) -> None:
         """Stop the worker."""

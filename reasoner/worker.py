@@ -1,6 +1,6 @@
 """The sandbox worker process, `python -m reasoner.worker SOCKET` (started by `Sandbox`): build the tools, cap memory, serve.
 
-It connects back to the parent over an authenticated Unix socket (the key comes in the environment),
+It imports the built-in tool modules, connects back to the parent over an authenticated Unix socket (the key comes in the environment),
 receives the tool configuration, builds and warms up the executor, drops the current directory from
 its import path, caps its own address space (`RLIMIT_AS`: its size after start-up plus the memory
 budget), gives up what it does not need (`reasoner.confine`), then answers requests until told to
@@ -22,6 +22,7 @@ from multiprocessing.connection import Client, Connection
 from typing import Any
 
 from mission.frame import Frame
+from tools.registry import Registry
 
 from . import wire
 from .confine import confine
@@ -148,8 +149,14 @@ def _memory_left_high(base: int, budget: int) -> str | None:
 
 
 def main() -> None:
-    """Connect to the parent's socket (argv[1]) with the key from the environment, then serve."""
+    """Import the built-in tool modules, connect to the parent's socket (argv[1]) with the key from the
+    environment, then serve. The imports (torch among them) are most of a start, and they need no
+    configuration: done first, they overlap whatever the parent does before its first request."""
     key = bytes.fromhex(os.environ.pop(KEY_ENV))
+    try:
+        Registry.discover()
+    except Exception:  # noqa: BLE001 - it fails again in build_executor, which sends the parent why
+        pass
     worker_main(Client(sys.argv[1], family="AF_UNIX", authkey=key))
 
 

@@ -51,10 +51,57 @@ class SandboxError(RuntimeError):
     """The sandbox itself failed (the worker could not start, or died)."""
 
 
+class WorkerLaunch:
+    """A worker process started ahead of its first request: its interpreter and the tool modules load (the
+    worker imports them before it connects) while the caller does other work, e.g. resets the environment.
+    `WorkerProcess` adopts it at its first start (`connect`); `close()` ends one that was never adopted."""
+
+    def __init__(self, frames: FrameWriter | None = None) -> None:
+        key = secrets.token_bytes(16)
+        self._tmp = tempfile.TemporaryDirectory(prefix="neusis-sandbox-")
+        address = os.path.join(self._tmp.name, "socket")
+        self._listener: Listener | None = Listener(address, family="AF_UNIX", authkey=key)
+        self.frames = frames if frames is not None else FrameWriter()
+        # the worker imports what this process can (plugin tool modules included)
+        path = os.pathsep.join(p for p in sys.path if p)
+        env = {**WORKER_THREAD_ENV, **os.environ, KEY_ENV: key.hex(), "PYTHONPATH": path}
+        self.proc: subprocess.Popen[bytes] = subprocess.Popen(
+            [sys.executable, "-P", "-m", WORKER_MODULE, address], env=env, stdin=subprocess.DEVNULL,
+            pass_fds=(self.frames.fd,))
+
+    def connect(self) -> Connection:
+        """Wait for the worker to connect (`SandboxError` after WORKER_START_TIMEOUT_S); the socket file goes."""
+        assert self._listener is not None, "a launch connects once"
+        self._listener._listener._socket.settimeout(WORKER_START_TIMEOUT_S)  # type: ignore[attr-defined]
+        try:
+            return self._listener.accept()
+        except OSError:
+            raise SandboxError(f"the sandbox worker did not connect within {WORKER_START_TIMEOUT_S:g} s") from None
+        finally:
+            self._release()
+
+    def _release(self) -> None:
+        if self._listener is not None:
+            self._listener.close()
+            self._listener = None
+            self._tmp.cleanup()
+
+    def close(self) -> None:
+        """End a worker that was never adopted (its frame buffer too)."""
+        if self._listener is None:
+            return
+        self._release()
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(KILL_WAIT_S)
+        self.frames.close()
+
+
 class WorkerProcess:
     """One worker process at a time, serving load, trial, reset and frame requests; see the module docstring."""
 
-    def __init__(self, tools: ToolConfig, resources: ToolResources, config: SandboxConfig) -> None:
+    def __init__(self, tools: ToolConfig, resources: ToolResources, config: SandboxConfig,
+                 launch: "WorkerLaunch | None" = None) -> None:
         self.tools = tools
         self.resources = resources
         self.config = config
@@ -67,26 +114,20 @@ class WorkerProcess:
         self._frames: FrameWriter | None = None
         self._holds_frame = False  # the worker holds the last frame sent (for same_frame runs)
         self._busy = False  # a request was sent and its answer not yet read (an interrupt left it so)
+        self._launch = launch  # a worker started ahead, adopted by the first start
 
     # ------------------------------------------------------------------------------ lifecycle
     def _start(self) -> None:
-        key = secrets.token_bytes(16)
-        with tempfile.TemporaryDirectory(prefix="neusis-sandbox-") as tmp:
-            address = os.path.join(tmp, "socket")
-            with Listener(address, family="AF_UNIX", authkey=key) as listener:
-                # the worker imports what this process can (plugin tool modules included)
-                path = os.pathsep.join(p for p in sys.path if p)
-                env = {**WORKER_THREAD_ENV, **os.environ, KEY_ENV: key.hex(), "PYTHONPATH": path}
-                if self._frames is None:
-                    self._frames = FrameWriter()
-                self._proc = subprocess.Popen([sys.executable, "-P", "-m", WORKER_MODULE, address], env=env,
-                                              stdin=subprocess.DEVNULL, pass_fds=(self._frames.fd,))
-                listener._listener._socket.settimeout(WORKER_START_TIMEOUT_S)  # type: ignore[attr-defined]
-                try:
-                    parent = listener.accept()
-                except OSError:
-                    self._kill()
-                    raise SandboxError(f"the sandbox worker did not connect within {WORKER_START_TIMEOUT_S:g} s") from None
+        launch, self._launch = self._launch, None
+        if launch is None:
+            launch = WorkerLaunch(self._frames)
+        self._frames = launch.frames
+        self._proc = launch.proc
+        try:
+            parent = launch.connect()
+        except SandboxError:
+            self._kill()
+            raise
         self._conn = parent
         parent.send((self.tools, self.resources, self.config, self._frames.fd))
         if not parent.poll(WORKER_START_TIMEOUT_S):
@@ -188,6 +229,9 @@ class WorkerProcess:
                 except subprocess.TimeoutExpired:
                     pass
         self._kill()
+        if self._launch is not None:
+            self._launch.close()
+            self._launch = None
         if self._frames is not None:
             self._frames.close()
             self._frames = None

@@ -139,6 +139,28 @@ def test_the_worker_keeps_its_libraries_idle_threads_off_the_cores(monkeypatch) 
             assert b"OPENCV_FOR_THREADS_NUM=1" in fh.read().split(b"\0")
 
 
+def test_a_worker_started_ahead_is_adopted_or_ended(real_frame) -> None:
+    """A `WorkerLaunch` becomes the sandbox's worker at its first request (no second process is started); one
+    that no sandbox adopts, or that an in-process sandbox is given, is ended with its socket folder."""
+    from pathlib import Path
+
+    from reasoner import WorkerLaunch
+
+    launch = WorkerLaunch()
+    with Sandbox(config=SandboxConfig(), launch=launch) as sb:
+        assert sb.load({"p": program()}) == {"p": None}
+        assert sb.worker_pid == launch.proc.pid
+        assert sb.run_frame(real_frame, [("p", QUERY)])[0].ok
+    assert launch.proc.poll() is not None  # the sandbox stopped it
+    unused = WorkerLaunch()
+    folder = Path(unused._tmp.name)
+    unused.close()
+    assert unused.proc.poll() is not None and not folder.exists()
+    given = WorkerLaunch()
+    Sandbox(config=SandboxConfig(isolation="none"), launch=given).close()
+    assert given.proc.poll() is not None
+
+
 def test_traced_runs_cross_the_wire_from_a_worker(real_frame):
     """With `trace` on, tool calls (frames, masks, points, crops) come back through the worker's allow-listed
     pickles, the same as in process; results at the limits stay an error in both isolations."""
