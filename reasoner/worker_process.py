@@ -1,6 +1,7 @@
 """The sandbox worker seen from the parent: started on demand, asked over a socket, killed and restarted when it fails.
 
-A worker is started at the first request, over an authenticated Unix socket (not a `multiprocessing`
+A worker is started at the first request, or ahead of it (`WorkerLaunch`, which the mission runner
+starts before the environment's reset), over an authenticated Unix socket (not a `multiprocessing`
 spawn, which re-imports the caller's `__main__`), with `python -P` (the current directory is not put
 on its import path). It is killed when it overruns a request by the config's `hard_timeout_s` and
 restarted, with the programs loaded so far, at the next request; a worker that died between

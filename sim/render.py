@@ -51,8 +51,9 @@ class _ShadowMap:
     """Orthographic depth map seen from the sun, for shadows on every surface (soft-edged by 2x2 PCF)."""
 
     def __init__(self, scene: rtcs.EmbreeScene, sun: np.ndarray, half: float, top: float, res: float,
-                 pool: ThreadPoolExecutor | None = None) -> None:
-        """Cast the map's rays in chunks of rows (bounded memory), on `pool`'s threads when given."""
+                 pool: ThreadPoolExecutor | None = None, threads: int = 1) -> None:
+        """Cast the map's rays in chunks of rows, on `pool`'s `threads` threads when given; the chunks in
+        flight together hold at most _SHADOW_CHUNK_RAYS rays (bounded memory whatever the world size)."""
         s = sun / np.linalg.norm(sun)
         e1 = np.cross(s, [0.0, 0.0, 1.0])
         e1 = e1 / np.linalg.norm(e1) if np.linalg.norm(e1) > 1e-6 else np.array([1.0, 0.0, 0.0])
@@ -67,9 +68,9 @@ class _ShadowMap:
         cmax = c.max() + 5.0
         depth = np.empty(na * nb, dtype=np.float32)
         direction = -s.astype(np.float32)
-        rows_per_chunk = max(1, _SHADOW_CHUNK_RAYS // na)
+        rows_per_chunk = max(1, _SHADOW_CHUNK_RAYS // (na * (max(1, threads) if pool is not None else 1)))
 
-        def chunk(r0: int) -> None:  # bounded memory whatever the world size
+        def chunk(r0: int) -> None:
             r1 = min(nb, r0 + rows_per_chunk)
             ga, gb = np.meshgrid(self.a0 + (np.arange(na) + 0.5) * res, self.b0 + (np.arange(r0, r1) + 0.5) * res)
             origins = (ga.reshape(-1, 1) * e1 + gb.reshape(-1, 1) * e2 + cmax * s).astype(np.float32)
@@ -175,7 +176,7 @@ class Renderer:
         if conditions.shadows and sun[2] > 0.05:
             top = float(mesh.triangles[..., 2].max())
             self._shadow = _ShadowMap(self._scene, sun.astype(np.float64), world_half, top, shadow_resolution_m,
-                                      self._pool if self.threads > 1 else None)
+                                      self._pool if self.threads > 1 else None, self.threads)
         self._lamps = None
         if conditions.street_lights > 0 and street_lamps is not None and len(street_lamps):
             self._lamps = self._lamp_map(street_lamps, world_half)
