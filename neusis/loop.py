@@ -32,7 +32,7 @@ from sim import Environment, FlyPath, Hover, Rewindable, StepResult
 from snac import BELIEF_CHANGED, EOI_REPORTED, PLAN_DONE, START, Plan, PlanningState
 from worldmodel import AOIBeliefs, Report, WorldModel
 
-from .process_usage import mission_cpu_s, mission_peak_rss_mb
+from .process_usage import cpu_seconds, mission_cpu_s, mission_peak_rss_mb
 
 if TYPE_CHECKING:
     from .agent import Agent
@@ -118,7 +118,8 @@ class RunEnd:
     peak_rss_mb: Mapping[str, float | None] = field(default_factory=dict)
     """Peak resident memory (MiB) of this process, the sandbox worker and both, read as the mission ended."""
     cpu_s: Mapping[str, float | None] = field(default_factory=dict)
-    """CPU seconds of this process, the sandbox worker, both, and the kernel's part, read as the mission ended."""
+    """CPU seconds of this process (since the mission began), the sandbox worker, both, and the kernel's part,
+    read as the mission ended."""
 
 
 @runtime_checkable
@@ -281,6 +282,7 @@ class MissionLoop:
         status, error, reason = "running", None, None
         self._frames, loop_s = 0, 0.0
         self._hovering = False
+        cpu_at_start = cpu_seconds()
         try:
             agent, start = self._begin(scenario)
             for o in self.observers:
@@ -334,7 +336,7 @@ class MissionLoop:
                      tuple(wm.online) if wm is not None else (), offline, loop_s, agent,
                      tuple(wm.withdrawn) if wm is not None else (),
                      mission_peak_rss_mb(worker := agent.grid.sandbox.worker_pid if agent is not None else None),
-                     mission_cpu_s(worker))
+                     mission_cpu_s(worker, cpu_at_start))
         closing = _close_in_background(agent) if agent is not None else None  # stops while the files are written
         try:
             notify_end(self.observers, end)

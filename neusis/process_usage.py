@@ -45,10 +45,14 @@ def cpu_seconds(pid: int | str = "self") -> tuple[float, float] | None:
     return None
 
 
-def mission_cpu_s(worker_pid: int | None) -> dict[str, float | None]:
-    """CPU seconds of the mission's processes so far: this one and the sandbox worker (user + kernel), their sum,
-    and the kernel's part of the sum (a spinning thread pool shows there); a replaced worker's time is lost."""
+def mission_cpu_s(worker_pid: int | None, since: tuple[float, float] | None = None) -> dict[str, float | None]:
+    """CPU seconds of the mission's processes: this one since `since` (its `cpu_seconds()` as the mission began:
+    a process may run other work, and missions, before) and the sandbox worker (started for the mission), user
+    + kernel, their sum, and the kernel's part of the sum (a spinning thread pool shows there); a replaced
+    worker's time is lost."""
     main = cpu_seconds()
+    if main is not None and since is not None:
+        main = (main[0] - since[0], main[1] - since[1])
     worker = cpu_seconds(worker_pid) if worker_pid is not None else None
     known = [v for v in (main, worker) if v is not None]
     return {"main": round(sum(main), 2) if main else None, "worker": round(sum(worker), 2) if worker else None,

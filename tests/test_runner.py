@@ -82,7 +82,9 @@ def test_a_run_leaves_every_file(run_dir) -> None:
     assert 50 < rss["main"] < 8192 and 50 < rss["worker"] < 8192 and rss["total"] == round(rss["main"] + rss["worker"], 1)
     cpu = metrics["cpu_s"]  # so was their CPU time: the worker ran the tools, this process rendered
     assert cpu["main"] > 0 and cpu["worker"] > 0 and abs(cpu["total"] - cpu["main"] - cpu["worker"]) < 0.02
-    assert 0 <= cpu["kernel"] <= cpu["total"] < metrics["wall_s"] * (os.cpu_count() or 1) + 60  # + start-up
+    cores = os.cpu_count() or 1  # this process's time is the mission's (this process ran other tests before),
+    assert cpu["main"] < metrics["wall_s"] * cores + 5 and cpu["worker"] < metrics["wall_s"] * cores + 10  # + start
+    assert 0 <= cpu["kernel"] <= cpu["total"]
     tracking = metrics["tracking"]  # every observation of every frame was scored against the true cars
     assert tracking["obs"] == sum(e["observations"] for e in events if e["event"] == "frame") > 0
     assert 0 < tracking["matched"] <= tracking["obs"] and tracking["with_id"] <= tracking["obs"]
