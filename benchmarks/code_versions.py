@@ -15,7 +15,6 @@ load, which changes within the hour, hits them alike. Runs land in OUT/COMMIT/ru
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import subprocess
@@ -23,20 +22,13 @@ import sys
 from pathlib import Path
 
 from neusis.arguments import parse_seeds
-from neusis.run_cli import COMPLETE
+from neusis.run_cli import finished_metrics
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def _git(*args: str, cwd: Path = ROOT) -> str:
     return subprocess.run(["git", "-C", str(cwd), *args], capture_output=True, text=True, check=True).stdout.strip()
-
-
-def _finished(run_dir: Path) -> bool:
-    try:
-        return json.loads((run_dir / "metrics.json").read_text()).get("status") in COMPLETE
-    except (OSError, ValueError):
-        return False
 
 
 def main() -> int:
@@ -56,6 +48,7 @@ def main() -> int:
         ap.error(f"--commits: {exc.stderr.strip()}")
     config = Path(args.config)
     config_arg = str(config.resolve()) if config.is_file() else args.config  # a file of this checkout, or a preset
+    config_name = config.stem  # the bench's folder name for the configuration
     trees = args.out / ".worktrees"
     made: list[Path] = []
     try:
@@ -66,8 +59,8 @@ def main() -> int:
             made.append(tree)
         for seed in args.seeds:
             for name, tree in zip(names, made):
-                run_dir = args.out / name.replace("/", "_") / "runs" / (config.stem if config.is_file() else args.config) / str(seed)
-                if _finished(run_dir):
+                run_dir = args.out / name.replace("/", "_") / "runs" / config_name / str(seed)
+                if finished_metrics(run_dir) is not None:
                     continue
                 cmd = [sys.executable, "-m", "neusis.cli", "run", "--seed", str(seed), "--config", config_arg,
                        "--out", str(run_dir.resolve()), "--quiet", "--force"]

@@ -3,9 +3,10 @@
     .venv/bin/python benchmarks/thread_cpu.py [--out FILE] -- .venv/bin/neusis run --seed 50003 --config CONFIG --out DIR
 
 Samples /proc/PID/task/TID/stat of the command and its descendants every 0.2 s and keeps each thread's
-last user and system time, so a thread that ends between samples loses at most its last 0.2 s. Prints the
-wall time, the CPU time of all threads (and its part in the kernel), their ratio (cores busy on average)
-and each thread's CPU time, per process, a thread's kernel seconds after its "/" (the mission's main process and the sandbox worker, `python -m reasoner.worker`).
+last user and system time (`neusis.process_usage.cpu_seconds`), so a thread that ends between samples
+loses at most its last 0.2 s. Prints the wall time, the CPU time of all threads (and its part in the
+kernel), their ratio (cores busy on average) and each thread's CPU time, per process (the mission's main
+process and the sandbox worker, `python -m reasoner.worker`), a thread's kernel seconds after its "/".
 """
 
 from __future__ import annotations
@@ -17,10 +18,8 @@ import sys
 import time
 from pathlib import Path
 
+from neusis.process_usage import cpu_seconds
 from neusis.provenance import recorded
-
-_TICK = os.sysconf("SC_CLK_TCK")
-
 
 def _tree(pid: int) -> list[int]:
     """The process and its descendants (those alive now)."""
@@ -41,9 +40,9 @@ def _sample(pids: list[int], last: dict[tuple[int, int], tuple[str, float, float
             with open(f"/proc/{pid}/cmdline") as fh:
                 cmd = fh.read().replace("\0", " ").strip()
             for tid in os.listdir(f"/proc/{pid}/task"):
-                with open(f"/proc/{pid}/task/{tid}/stat") as fh:
-                    fields = fh.read().rsplit(")", 1)[1].split()
-                last[(pid, int(tid))] = (cmd, int(fields[11]) / _TICK, int(fields[12]) / _TICK)
+                cpu = cpu_seconds(pid, int(tid))
+                if cpu is not None:  # None: the thread ended since the listing
+                    last[(pid, int(tid))] = (cmd, *cpu)
         except (FileNotFoundError, ProcessLookupError, ValueError):
             continue
 

@@ -31,15 +31,17 @@ def mission_peak_rss_mb(worker_pid: int | None) -> dict[str, float | None]:
     return {"main": main, "worker": worker, "total": round(sum(v for v in (main, worker) if v is not None), 1)}
 
 
-def cpu_seconds(pid: int | str = "self") -> tuple[float, float] | None:
-    """(user, kernel) CPU seconds of a process's threads so far; None when it cannot be read (gone, not Linux)."""
+def cpu_seconds(pid: int | str = "self", tid: int | None = None) -> tuple[float, float] | None:
+    """(user, kernel) CPU seconds so far of a process's threads, or of its thread `tid`; None when it cannot be
+    read (gone, not Linux)."""
+    stat = f"/proc/{pid}/stat" if tid is None else f"/proc/{pid}/task/{tid}/stat"
     try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        fields = Path(stat).read_text().rsplit(")", 1)[1].split()
         tick = os.sysconf("SC_CLK_TCK")
         return int(fields[11]) / tick, int(fields[12]) / tick
     except (OSError, ValueError, IndexError):
         pass
-    if pid == "self":
+    if pid == "self" and tid is None:
         u = resource.getrusage(resource.RUSAGE_SELF)
         return u.ru_utime, u.ru_stime
     return None

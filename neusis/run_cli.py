@@ -205,6 +205,16 @@ COLUMNS = [("F1 offline", lambda m: 100 * m["offline"]["f1"]), ("F1 online", lam
 COMPLETE = ("time_limit", "all_reported")
 
 
+def finished_metrics(run_dir: Path) -> dict[str, Any] | None:
+    """The metrics of a run directory whose run reached its end (`COMPLETE`), else None: a bench resumes
+    without flying it again."""
+    try:
+        m = json.loads((run_dir / "metrics.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return m if m.get("status") in COMPLETE else None
+
+
 #: Seconds a run that overran its timeout may take to end after SIGTERM (it needs about 2) before it is killed.
 BENCH_STOP_WAIT_S = 30.0
 
@@ -284,11 +294,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     def work(job: tuple[str, str, list[str]]) -> dict[str, Any]:
         label, c, src = job
         run_dir = out / "runs" / Path(c).stem / label
-        done = run_dir / "metrics.json"
-        if done.is_file():
-            m = json.loads(done.read_text())
-            if m.get("status") in COMPLETE:
-                return {**m, "scenario": label, "config_name": c, "resumed": True}
+        m = finished_metrics(run_dir)
+        if m is not None:
+            return {**m, "scenario": label, "config_name": c, "resumed": True}
         cmd = [*exe, "run", *src, "--config", c, "--out", str(run_dir), "--quiet"]
         if args.cache_dir:
             cmd += ["--cache-dir", args.cache_dir]

@@ -52,8 +52,8 @@ class _ShadowMap:
 
     def __init__(self, scene: rtcs.EmbreeScene, sun: np.ndarray, half: float, top: float, res: float,
                  pool: ThreadPoolExecutor | None = None, threads: int = 1) -> None:
-        """Cast the map's rays in chunks of rows, on `pool`'s `threads` threads when given; the chunks in
-        flight together hold at most _SHADOW_CHUNK_RAYS rays (bounded memory whatever the world size)."""
+        """Cast the map's rays in chunks of rows, on `pool`'s `threads` threads when there are several; the
+        chunks in flight together hold at most _SHADOW_CHUNK_RAYS rays (bounded memory whatever the world size)."""
         s = sun / np.linalg.norm(sun)
         e1 = np.cross(s, [0.0, 0.0, 1.0])
         e1 = e1 / np.linalg.norm(e1) if np.linalg.norm(e1) > 1e-6 else np.array([1.0, 0.0, 0.0])
@@ -68,7 +68,8 @@ class _ShadowMap:
         cmax = c.max() + 5.0
         depth = np.empty(na * nb, dtype=np.float32)
         direction = -s.astype(np.float32)
-        rows_per_chunk = max(1, _SHADOW_CHUNK_RAYS // (na * (max(1, threads) if pool is not None else 1)))
+        parallel = pool is not None and threads > 1
+        rows_per_chunk = max(1, _SHADOW_CHUNK_RAYS // (na * (threads if parallel else 1)))
 
         def chunk(r0: int) -> None:
             r1 = min(nb, r0 + rows_per_chunk)
@@ -78,7 +79,7 @@ class _ShadowMap:
             depth[r0 * na:r1 * na] = np.where(hit["primID"] >= 0, cmax - hit["tfar"], -np.inf)
 
         starts = range(0, nb, rows_per_chunk)
-        list(pool.map(chunk, starts) if pool is not None else map(chunk, starts))  # each chunk its own rows
+        list(pool.map(chunk, starts) if parallel else map(chunk, starts))  # each chunk writes its own rows
         self.map = depth.reshape(nb, na)
 
     def shadowed(self, points: np.ndarray, cos_incidence: np.ndarray) -> np.ndarray:
@@ -176,7 +177,7 @@ class Renderer:
         if conditions.shadows and sun[2] > 0.05:
             top = float(mesh.triangles[..., 2].max())
             self._shadow = _ShadowMap(self._scene, sun.astype(np.float64), world_half, top, shadow_resolution_m,
-                                      self._pool if self.threads > 1 else None, self.threads)
+                                      self._pool, self.threads)
         self._lamps = None
         if conditions.street_lights > 0 and street_lamps is not None and len(street_lamps):
             self._lamps = self._lamp_map(street_lamps, world_half)
