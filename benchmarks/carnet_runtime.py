@@ -1,7 +1,7 @@
 """CarNet inference forms on real frames: latency per frame and agreement with eager PyTorch.
 
     .venv/bin/python benchmarks/carnet_runtime.py [--seed 50000] [--frames 20] [--repeats 5] [--threads 1,2]
-        [--widths 16,24,32,48/12,16,24,32 ...] [--out FILE]
+        [--widths 16,24,32,48/12,16,24,32 ...] [--mask-heads full,light] [--out FILE]
 
 Frames (320x240) are rendered along the evaluation flight of one scenario and turned into the
 network's input once. Each form runs the shipped weights (`tools/weights/carnet.pt`, batch norms
@@ -19,7 +19,8 @@ features, and how many pixels of the car mask (probability > 0.5) differ over al
 
 `--widths A/B/...` times other channel widths instead (eager, in the run-time form, randomly
 initialised: the time does not depend on the weights), with their multiply-accumulates per frame, so
-that a narrower network can be chosen before it is trained.
+that a narrower network can be chosen before it is trained; `--mask-heads full,light` times each width
+with each mask head (`tools.carnet.model.MASK_HEADS`).
 """
 
 from __future__ import annotations
@@ -103,6 +104,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5, help="passes over the frames")
     ap.add_argument("--threads", default="1,2", help="comma list of thread counts")
     ap.add_argument("--widths", help="slash-separated channel widths to time instead, e.g. 16,24,32,48/12,16,24,32")
+    ap.add_argument("--mask-heads", default="full", help="with --widths: comma list of mask heads to time (full, light)")
     ap.add_argument("--out", type=Path, help="also write what is printed to this results file, with date, machine and command")
     args = ap.parse_args()
     if args.widths:
@@ -131,16 +133,17 @@ def macs(model: torch.nn.Module, x: torch.Tensor) -> int:
     return total
 
 
-def run_widths(args: argparse.Namespace, candidates: list[tuple[int, int, int, int]]) -> None:
-    """Time each width in the run-time form, interleaved frame by frame."""
+def run_widths(args: argparse.Namespace, widths: list[tuple[int, int, int, int]]) -> None:
+    """Time each width (and mask head) in the run-time form, interleaved frame by frame."""
     xs = inputs(args.seed, args.frames)
     torch.manual_seed(0)
-    models = {w: prepare_for_inference(CarNet(w)) for w in candidates}
+    candidates = [(w, h) for w in widths for h in args.mask_heads.split(",")]
+    models = {c: prepare_for_inference(CarNet(*c)) for c in candidates}
     print(f"CarNet widths: seed {args.seed}, {len(xs)} frames, input {tuple(xs[0].shape)}, {args.repeats} passes, "
           f"torch {torch.__version__}, eager channels-last with batch norms folded")
     for threads in (int(t) for t in args.threads.split(",")):
         torch.set_num_threads(threads)
-        times: dict[tuple[int, int, int, int], list[float]] = {w: [] for w in candidates}
+        times: dict[tuple[tuple[int, int, int, int], str], list[float]] = {c: [] for c in candidates}
         with torch.inference_mode():
             for m in models.values():
                 for x in xs[:3]:
@@ -153,7 +156,8 @@ def run_widths(args: argparse.Namespace, candidates: list[tuple[int, int, int, i
                         times[w].append(time.perf_counter() - t0)
         for w, m in models.items():
             t = sorted(times[w])
-            print(f"threads {threads}  widths {','.join(map(str, w)):14} {macs(m, xs[0]) / 1e9:5.2f} GMAC  "
+            print(f"threads {threads}  widths {','.join(map(str, w[0])):14} mask {w[1]:4}  "
+                  f"{macs(m, xs[0]) / 1e9:5.2f} GMAC  "
                   f"median {statistics.median(t) * 1e3:6.1f} ms  p90 {t[int(0.9 * len(t))] * 1e3:6.1f} ms")
 
 

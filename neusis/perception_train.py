@@ -9,6 +9,11 @@ Everything is seeded: the same command gives the same data; training and the pro
 (bit-identical results also need one torch thread). The shipped weights were trained on the
 flight pattern before it was unified with the planner (start -> each AOI's centre -> its own
 lawnmower, commit 6336bca); these defaults now render other frames of the same recipe.
+
+`--mask-head light` decodes the car mask with a small head on the 1/2-resolution features, refined at
+full resolution (`tools.carnet.model.LightMaskHead`);
+with `--backbone WEIGHTS` it keeps that network's encoder, feature decoder, feature statistics and
+probes, frozen (the features are the same bit for bit), and trains only the new mask head.
 """
 
 from __future__ import annotations
@@ -29,11 +34,11 @@ from torch.nn import functional as F
 
 from mission import GeneratorRequest, TRAINING_SEEDS, generate_scenario
 from mission.frame import CameraPose, Frame
-from mission.io import atomic_write, atomic_write_text
+from mission.io import atomic_write, atomic_write_text, file_sha256
 from sim import BuiltinSimulator, SimConfig
-from tools.carnet.model import CarNet
+from tools.carnet.model import MASK_HEADS, SHARED, CarNet
 from tools.carnet.runtime import PROBE_LABELS, WEIGHTS_FORMAT, CarNetRuntime, network_input
-from tools.toolkit import CARNET_WEIGHTS, WEIGHTS_DIR
+from tools.toolkit import CARNET_WEIGHTS, LIGHTMASK_WEIGHTS, WEIGHTS_DIR
 
 from .arguments import DEFAULT_CONDITIONS as CONDITIONS
 from .flights import flight_poses
@@ -54,6 +59,8 @@ class TrainSettings:
     widths: tuple[int, int, int, int] = (16, 24, 32, 48)
     probe_steps: int = 400
     seed: int = 7
+    mask_head: str = "full"
+    backbone: str | None = None  # a weights file whose shared modules and probes are kept, frozen
 
     def __post_init__(self) -> None:
         bad = [s for s in self.seeds if s not in TRAINING_SEEDS]
@@ -62,6 +69,10 @@ class TrainSettings:
                              f"{TRAINING_SEEDS.stop}-59999); got {bad[:5]}")
         if len(self.widths) != 4 or min(self.widths) < 1:
             raise ValueError(f"widths must be four positive channel counts such as 16,24,32,48, got {self.widths}")
+        if self.mask_head not in MASK_HEADS:
+            raise ValueError(f"the mask head must be one of {', '.join(MASK_HEADS)}, got {self.mask_head!r}")
+        if self.backbone is not None and self.mask_head == "full":
+            raise ValueError("--backbone trains a new mask head on a trained network: it needs --mask-head light")
 
 
 @dataclass
@@ -162,17 +173,48 @@ def _crops(data: Dataset, rng: np.random.Generator, batch: int, crop: int,
             torch.from_numpy(np.stack(cs).astype(np.int64)))
 
 
-def train_network(data: Dataset, s: TrainSettings, log: TextIO | None = None) -> tuple[CarNet, list[dict[str, float]]]:
-    """Train CarNet's car mask on random crops (BCE + soft Dice); returns the model and the loss history."""
+def load_backbone(path: Path, mask_head: str) -> tuple[CarNet, dict[str, Any]]:
+    """A network with a new `mask_head` whose shared modules (`tools.carnet.model.SHARED`) come from a
+    weights file, frozen (their batch norms stay in eval mode), and that file's state."""
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    if state.get("format") != WEIGHTS_FORMAT:
+        raise ValueError(f"{path}: not a CarNet weights file (format {state.get('format')!r})")
+    model = CarNet(tuple(state["widths"]), mask_head)  # type: ignore[arg-type]
+    shared = {k: v.float() for k, v in state["model"].items() if k.split(".")[0] in SHARED}
+    missing, _ = model.load_state_dict(shared, strict=False)
+    left = [k for k in missing if k.split(".")[0] in SHARED]
+    if left:
+        raise ValueError(f"{path}: the backbone lacks {', '.join(left[:4])}")
+    for name in SHARED:
+        getattr(model, name).requires_grad_(False)
+    return model, state
+
+
+def _frozen_eval(model: CarNet) -> None:
+    """Keep frozen modules in eval mode during training, so their batch-norm statistics stay as loaded."""
+    for name in SHARED:
+        module = getattr(model, name)
+        if not any(p.requires_grad for p in module.parameters()):
+            module.eval()
+
+
+def train_network(data: Dataset, s: TrainSettings, log: TextIO | None = None,
+                  model: CarNet | None = None) -> tuple[CarNet, list[dict[str, float]]]:
+    """Train CarNet's car mask on random crops (BCE + soft Dice, plus the colour/type auxiliary loss when the
+    features are trained too); `model` is a network to go on from (`load_backbone`), else a new one.
+    Returns the model and the loss history."""
     torch.manual_seed(s.seed)
     rng = np.random.default_rng([s.seed, 0x7EA1])
-    model = CarNet(s.widths)
+    model = model if model is not None else CarNet(s.widths, s.mask_head)
     colours, types = PROBE_LABELS["color"], PROBE_LABELS["type"]
     lookup = np.array([[colours.index(c), types.index(t)] for t, c in data.labels], dtype=np.int64).reshape(-1, 2)
-    opt = torch.optim.AdamW(model.parameters(), lr=s.lr, weight_decay=1e-4)
+    trainable = [p for p in model.parameters() if p.requires_grad]
+    features_trained = model.aux.weight.requires_grad
+    opt = torch.optim.AdamW(trainable, lr=s.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=s.lr, total_steps=max(s.steps, 1), pct_start=0.1)
     history: list[dict[str, float]] = []
     model.train()
+    _frozen_eval(model)
     t0 = time.perf_counter()
     for step in range(s.steps):
         x, y, cls = _crops(data, rng, s.batch, s.crop, lookup)
@@ -180,13 +222,15 @@ def train_network(data: Dataset, s: TrainSettings, log: TextIO | None = None) ->
         bce = F.binary_cross_entropy_with_logits(logits, y, pos_weight=torch.tensor(4.0))
         p = torch.sigmoid(logits)
         dice = 1 - (2 * (p * y).sum() + 1) / (p.sum() + y.sum() + 1)
-        aux = model.aux(feats)
-        aux = aux[..., : cls.shape[1], : cls.shape[2]]
-        if bool((cls[..., 0] >= 0).any()):
-            attr = (F.cross_entropy(aux[:, :8], cls[..., 0], ignore_index=-1)
-                    + F.cross_entropy(aux[:, 8:], cls[..., 1], ignore_index=-1))
+        if not features_trained:  # a frozen backbone: its features have nothing left to learn
+            attr = torch.zeros(())
         else:
-            attr = aux.sum() * 0.0
+            aux = model.aux(feats)[..., : cls.shape[1], : cls.shape[2]]
+            if bool((cls[..., 0] >= 0).any()):
+                attr = (F.cross_entropy(aux[:, :8], cls[..., 0], ignore_index=-1)
+                        + F.cross_entropy(aux[:, 8:], cls[..., 1], ignore_index=-1))
+            else:
+                attr = aux.sum() * 0.0
         loss = bce + dice + 0.5 * attr
         opt.zero_grad()
         loss.backward()
@@ -248,22 +292,31 @@ def fit_probe(x: np.ndarray, y: np.ndarray, n_classes: int, steps: int, seed: in
 def train(s: TrainSettings, out: Path, log: TextIO | None = None) -> dict[str, Any]:
     """The whole recipe: data, network, probes; writes the weights and `<out>.log.json`. Returns the log."""
     t0 = time.perf_counter()
+    start, base = load_backbone(Path(s.backbone), s.mask_head) if s.backbone is not None else (None, None)
     data = render_dataset(s, log)
     t_data = time.perf_counter() - t0
-    model, history = train_network(data, s, log)
+    model, history = train_network(data, s, log, start)
     t_net = time.perf_counter() - t0 - t_data
     feats, which = instance_features(model, data)
     mean, std = feats.mean(axis=0), feats.std(axis=0) + 1e-6
     z = (feats - mean) / std
     probes, probe_acc = {}, {}
     held_out = np.random.default_rng([s.seed, 0x4E1D]).random(len(which)) < 0.2  # validation views
+    if base is not None:  # the same features: the backbone's statistics and probes, measured on these views
+        mean, std = base["feature_mean"].numpy(), base["feature_std"].numpy()
+        z = (feats - mean) / std
     for name, labels in PROBE_LABELS.items():
         col = 0 if name == "type" else 1
         y = np.array([labels.index(data.labels[i][col]) for i in which])
-        w, b, acc = fit_probe(z[~held_out], y[~held_out], len(labels), s.probe_steps, s.seed)
+        if base is not None:
+            w, b = base["probes"][name]["weight"].numpy(), base["probes"][name]["bias"].numpy()
+            acc = float(((z[~held_out] @ w.T + b).argmax(axis=1) == y[~held_out]).mean())
+        else:
+            w, b, acc = fit_probe(z[~held_out], y[~held_out], len(labels), s.probe_steps, s.seed)
         logits = z[held_out] @ w.T + b
         val = float((logits.argmax(axis=1) == y[held_out]).mean()) if held_out.any() else float("nan")
-        probes[name] = {"labels": list(labels), "weight": torch.from_numpy(w), "bias": torch.from_numpy(b)}
+        probes[name] = {"labels": list(labels), "weight": torch.from_numpy(np.asarray(w)),
+                        "bias": torch.from_numpy(np.asarray(b))}
         probe_acc[name] = {"train": acc, "validation": val}
         if log:
             print(f"probe: {name} on {int((~held_out).sum())} car views, training accuracy {acc:.3f}, "
@@ -272,7 +325,9 @@ def train(s: TrainSettings, out: Path, log: TextIO | None = None) -> dict[str, A
             "frames": int(len(data.inputs)), "car_views": int(len(which)), "data_s": round(t_data, 1),
             "network_s": round(t_net, 1), "total_s": round(time.perf_counter() - t0, 1),
             "probe_accuracy": probe_acc, "final_loss": history[-1] if history else None}
-    state = {"format": WEIGHTS_FORMAT, "widths": list(s.widths),
+    if s.backbone is not None:
+        meta["backbone"] = {"file": Path(s.backbone).name, "sha256": file_sha256(Path(s.backbone))}
+    state = {"format": WEIGHTS_FORMAT, "widths": list(model.widths), "mask_head": model.mask_head,
              "model": {k: v.half() if v.is_floating_point() else v for k, v in model.state_dict().items()},
              "feature_mean": torch.from_numpy(mean), "feature_std": torch.from_numpy(std), "probes": probes,
              "meta": meta}
@@ -309,20 +364,32 @@ def add_train_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--batch", type=int, default=d.batch)
     p.add_argument("--widths", default=",".join(map(str, d.widths)),
                    help="CarNet's channel widths at full, 1/2, 1/4 and 1/8 resolution (four positive integers)")
-    p.add_argument("--out", default=str(WEIGHTS_DIR / CARNET_WEIGHTS), help="weights file to write")
+    p.add_argument("--mask-head", choices=MASK_HEADS, default=d.mask_head,
+                   help="full: decode the car mask with the full decoder (the shipped weights); light: a small head "
+                        "on the 1/2-resolution features refined at full resolution (half the multiply-adds)")
+    p.add_argument("--backbone", metavar="WEIGHTS",
+                   help="with --mask-head light: keep this network's encoder, features and probes (frozen) and train "
+                        "only the mask head")
+    p.add_argument("--out", help=f"weights file to write (default tools/weights/{CARNET_WEIGHTS}; with --backbone "
+                                 f"tools/weights/{LIGHTMASK_WEIGHTS})")
     p.set_defaults(func=cmd_train)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
     try:
         s = TrainSettings(seeds=_seed_range(args.seeds), frames_per_seed=args.frames_per_seed, steps=args.steps,
-                          batch=args.batch, widths=_widths(args.widths))
+                          batch=args.batch, widths=_widths(args.widths), mask_head=args.mask_head,
+                          backbone=args.backbone)
     except ValueError as exc:
         print(f"neusis: error: {exc}", file=sys.stderr)
         return 2
-    record = train(s, Path(args.out), log=sys.stderr)
+    out = Path(args.out) if args.out else WEIGHTS_DIR / (LIGHTMASK_WEIGHTS if s.backbone else CARNET_WEIGHTS)
+    if s.backbone is not None and out.resolve() == Path(s.backbone).resolve():
+        print(f"neusis: error: --out {out} would replace the backbone it trains on", file=sys.stderr)
+        return 2
+    record = train(s, out, log=sys.stderr)
     m = record["meta"]
-    print(f"{args.out}: {m['frames']} frames, {m['car_views']} car views; data {m['data_s']} s, network "
+    print(f"{out}: {m['frames']} frames, {m['car_views']} car views; data {m['data_s']} s, network "
           f"{m['network_s']} s, total {m['total_s']} s; probe held-out accuracy colour "
           f"{m['probe_accuracy']['color']['validation']:.3f}, type {m['probe_accuracy']['type']['validation']:.3f}")
     return 0

@@ -24,7 +24,7 @@ from sim.environment import BUILTIN_ENVIRONMENT
 from reasoner.clients import LLMSettings
 from reasoner.sandbox import SandboxConfig
 from tools.backends.oracle import OracleOptions
-from tools.toolkit import CARNET_WEIGHTS, ToolConfig, calibration_beside, int8_file, weights_file
+from tools.toolkit import CARNET_WEIGHTS, LIGHTMASK_WEIGHTS, ToolConfig, calibration_beside, int8_file, weights_file
 from worldmodel import WorldModelConfig
 from worldmodel.calibration import CALIBRATIONS
 
@@ -183,6 +183,11 @@ PRESETS: dict[str, RunConfig] = {c.name: c for c in (
             "own colour/type calibration beside it): the float network's accuracy, faster on the CPU",
             tools=ToolConfig(options={f"{t}/neural": {"int8": True} for t, b in _PERCEPTION["default"].items()
                                       if b == "neural"})),
+    _preset("neusis-lightmask", "the full system with CarNet's light mask head (tools/weights/carnet.lightmask.pt: "
+            "the shipped encoder, features and probes with a small mask head, `neusis train perception --mask-head "
+            "light --backbone`; its own colour/type calibration beside it): half the multiply-adds",
+            tools=ToolConfig(options={f"{t}/neural": {"weights": LIGHTMASK_WEIGHTS}
+                                      for t, b in _PERCEPTION["default"].items() if b == "neural"})),
     _preset("default-nowm", "CarNet perception, point cloud, tracking, no world model", "none"),
     _preset("default-bbox", "CarNet perception with bbox-centre projection, Bayesian world model",
             projection="bbox_center"),

@@ -95,6 +95,52 @@ def test_train_command_takes_the_network_widths(tmp_path: Path, capsys) -> None:
     assert not (tmp_path / "bad.pt").exists()
 
 
+def test_a_light_mask_head_trained_on_a_backbone_keeps_its_features_and_probes(
+        tiny_weights: Path, frame, tmp_path: Path, capsys) -> None:
+    from neusis.cli import main
+
+    out = tmp_path / "carnet.light.pt"
+    assert main(["train", "perception", "--seeds", "11", "--frames-per-seed", "1", "--steps", "3", "--batch", "1",
+                 "--mask-head", "light", "--backbone", str(tiny_weights), "--out", str(out)]) == 0
+    full, light = load_runtime(tiny_weights), load_runtime(out)
+    assert light.model.mask_head == "light" and not hasattr(light.model, "dec0")
+    assert json.loads(out.with_suffix(".log.json").read_text())["meta"]["backbone"]["file"] == tiny_weights.name
+    x = torch.from_numpy(network_input(frame))[None].contiguous(memory_format=torch.channels_last)
+    with torch.inference_mode():
+        (mask_f, feat_f), (mask_h, feat_h) = full.model(x), light.model(x)
+    assert mask_h.shape == mask_f.shape == (1, 1, 120, 160)
+    assert torch.equal(feat_f, feat_h)  # the frozen backbone: the same features bit for bit
+    for name in ("color", "type"):
+        assert np.array_equal(full.probes[name].weight, light.probes[name].weight)
+    assert np.array_equal(full.feature_mean, light.feature_mean)
+    # a backbone needs the new head, and a new head is refused on a file that is not CarNet's
+    assert main(["train", "perception", "--backbone", str(tiny_weights), "--out", str(tmp_path / "bad.pt")]) == 2
+    assert "--mask-head light" in capsys.readouterr().err
+    before = tiny_weights.read_bytes()
+    assert main(["train", "perception", "--mask-head", "light", "--backbone", str(tiny_weights),
+                 "--out", str(tiny_weights)]) == 2
+    assert "replace the backbone" in capsys.readouterr().err and tiny_weights.read_bytes() == before
+    with pytest.raises(ValueError, match="mask_head"):
+        CarNet(mask_head="quarter")
+
+
+def test_the_shipped_light_mask_network_shares_the_shipped_features_and_has_its_own_calibration(frame) -> None:
+    from neusis.run_config import PRESETS
+    from tools.toolkit import CARNET_WEIGHTS, LIGHTMASK_WEIGHTS, WEIGHTS_DIR
+    from worldmodel.calibration import attribute_models
+
+    full, light = load_runtime(WEIGHTS_DIR / CARNET_WEIGHTS), load_runtime(WEIGHTS_DIR / LIGHTMASK_WEIGHTS)
+    assert light.model.mask_head == "light" and full.model.mask_head == "full"
+    x = torch.from_numpy(network_input(frame))[None].contiguous(memory_format=torch.channels_last)
+    with torch.inference_mode():
+        assert torch.equal(full.model(x)[1], light.model(x)[1])
+    preset = PRESETS["neusis-lightmask"]
+    assert preset.classifier_weights() == WEIGHTS_DIR / LIGHTMASK_WEIGHTS
+    files = preset.calibration_files()
+    assert files["default"] == WEIGHTS_DIR / "carnet.lightmask.confusion.json"
+    assert attribute_models("default", "fog", "dusk", calibrations=files)  # bound to these weights by SHA-256
+
+
 # ---------------------------------------------------------------------------------------------- int8
 
 INT8 = {f"{t}/neural": {"int8": True} for t in NEURAL}

@@ -16,6 +16,8 @@ from .registry import BackendSpec, Registry, RegistryError
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 #: The shipped CarNet weights (a file name in WEIGHTS_DIR).
 CARNET_WEIGHTS = "carnet.pt"
+#: CarNet with the light mask head (`tools.carnet.model.MASK_HEADS`) on the shipped backbone, in WEIGHTS_DIR.
+LIGHTMASK_WEIGHTS = "carnet.lightmask.pt"
 
 
 def weights_file(name: str, weights_dir: Path = WEIGHTS_DIR) -> Path:

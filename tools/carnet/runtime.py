@@ -19,7 +19,7 @@ from mission.vocabulary import CAR_COLORS, CAR_TYPES
 from ..geometry import depth_edges, height_map
 from ..types import Box, box_iou
 from .errors import WeightsError
-from .model import CarNet
+from .model import BLOCKS, CarNet
 from .quantized import CAT_SCALES_WARNING, load_int8
 
 WEIGHTS_FORMAT = "neusis-carnet/1"
@@ -48,7 +48,7 @@ def network_tensor(frame: Frame, device: str = "cpu") -> tuple[torch.Tensor, int
 def prepare_for_inference(model: CarNet, device: str = "cpu") -> CarNet:
     """Put the network in its run-time form, in place: eval mode, batch norms folded, channels-last."""
     model.eval()
-    for name in ("enc0", "enc1", "enc2", "enc3", "dec2", "dec1", "dec0"):
+    for name in BLOCKS[model.mask_head]:
         fuse_modules(getattr(model, name), [["0", "1", "2"], ["3", "4", "5"]], inplace=True)
     return model.to(device=device, memory_format=torch.channels_last)
 
@@ -90,7 +90,7 @@ class CarNetRuntime:
         if int8_of is not None:
             self.model = load_int8(int8_of)  # TorchScript; the float network is not needed
         else:
-            self.model = CarNet(tuple(state["widths"]))  # type: ignore[arg-type]
+            self.model = CarNet(tuple(state["widths"]), state.get("mask_head", "full"))  # type: ignore[arg-type]
             self.model.load_state_dict({k: v.float() for k, v in state["model"].items()})
             prepare_for_inference(self.model, device)  # type: ignore[arg-type]
         self.device = device
