@@ -325,8 +325,9 @@ def train(s: TrainSettings, out: Path, log: TextIO | None = None) -> dict[str, A
             "frames": int(len(data.inputs)), "car_views": int(len(which)), "data_s": round(t_data, 1),
             "network_s": round(t_net, 1), "total_s": round(time.perf_counter() - t0, 1),
             "probe_accuracy": probe_acc, "final_loss": history[-1] if history else None}
-    if s.backbone is not None:
+    if s.backbone is not None:  # its widths, not --widths
         meta["backbone"] = {"file": Path(s.backbone).name, "sha256": file_sha256(Path(s.backbone))}
+        meta["settings"]["widths"] = list(model.widths)
     state = {"format": WEIGHTS_FORMAT, "widths": list(model.widths), "mask_head": model.mask_head,
              "model": {k: v.half() if v.is_floating_point() else v for k, v in model.state_dict().items()},
              "feature_mean": torch.from_numpy(mean), "feature_std": torch.from_numpy(std), "probes": probes,
@@ -368,8 +369,8 @@ def add_train_parser(sub: argparse._SubParsersAction) -> None:
                    help="full: decode the car mask with the full decoder (the shipped weights); light: a small head "
                         "on the 1/2-resolution features refined at full resolution (half the multiply-adds)")
     p.add_argument("--backbone", metavar="WEIGHTS",
-                   help="with --mask-head light: keep this network's encoder, features and probes (frozen) and train "
-                        "only the mask head")
+                   help="with --mask-head light: keep this network's encoder, features and probes (frozen; its "
+                        "widths, not --widths) and train only the mask head")
     p.add_argument("--out", help=f"weights file to write (default tools/weights/{CARNET_WEIGHTS}; with --backbone "
                                  f"tools/weights/{LIGHTMASK_WEIGHTS})")
     p.set_defaults(func=cmd_train)

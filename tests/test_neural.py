@@ -101,10 +101,13 @@ def test_a_light_mask_head_trained_on_a_backbone_keeps_its_features_and_probes(
 
     out = tmp_path / "carnet.light.pt"
     assert main(["train", "perception", "--seeds", "11", "--frames-per-seed", "1", "--steps", "3", "--batch", "1",
-                 "--mask-head", "light", "--backbone", str(tiny_weights), "--out", str(out)]) == 0
+                 "--mask-head", "light", "--backbone", str(tiny_weights), "--widths", "8,8,12,16",  # the backbone's win
+                 "--out", str(out)]) == 0
     full, light = load_runtime(tiny_weights), load_runtime(out)
+    full_widths = full.model.widths
     assert light.model.mask_head == "light" and not hasattr(light.model, "dec0")
-    assert json.loads(out.with_suffix(".log.json").read_text())["meta"]["backbone"]["file"] == tiny_weights.name
+    meta = json.loads(out.with_suffix(".log.json").read_text())["meta"]
+    assert meta["backbone"]["file"] == tiny_weights.name and meta["settings"]["widths"] == list(full_widths)
     x = torch.from_numpy(network_input(frame))[None].contiguous(memory_format=torch.channels_last)
     with torch.inference_mode():
         (mask_f, feat_f), (mask_h, feat_h) = full.model(x), light.model(x)
