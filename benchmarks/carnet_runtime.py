@@ -150,13 +150,13 @@ def run_widths(args: argparse.Namespace, widths: list[tuple[int, int, int, int]]
                     m(x)
             for _ in range(args.repeats):
                 for x in xs:
-                    for w, m in models.items():
+                    for c, m in models.items():
                         t0 = time.perf_counter()
                         m(x)
-                        times[w].append(time.perf_counter() - t0)
-        for w, m in models.items():
-            t = sorted(times[w])
-            print(f"threads {threads}  widths {','.join(map(str, w[0])):14} mask {w[1]:4}  "
+                        times[c].append(time.perf_counter() - t0)
+        for (widths, head), m in models.items():
+            t = sorted(times[(widths, head)])
+            print(f"threads {threads}  widths {','.join(map(str, widths)):14} mask {head:5}  "
                   f"{macs(m, xs[0]) / 1e9:5.2f} GMAC  "
                   f"median {statistics.median(t) * 1e3:6.1f} ms  p90 {t[int(0.9 * len(t))] * 1e3:6.1f} ms")
 

@@ -37,7 +37,7 @@ from mission.frame import CameraPose, Frame
 from mission.io import atomic_write, atomic_write_text, file_sha256
 from sim import BuiltinSimulator, SimConfig
 from tools.carnet.model import MASK_HEADS, SHARED, CarNet
-from tools.carnet.runtime import PROBE_LABELS, WEIGHTS_FORMAT, CarNetRuntime, network_input
+from tools.carnet.runtime import PROBE_LABELS, WEIGHTS_FORMAT, CarNetRuntime, network_input, read_weights
 from tools.toolkit import CARNET_WEIGHTS, LIGHTMASK_WEIGHTS, WEIGHTS_DIR
 
 from .arguments import DEFAULT_CONDITIONS as CONDITIONS
@@ -176,9 +176,7 @@ def _crops(data: Dataset, rng: np.random.Generator, batch: int, crop: int,
 def load_backbone(path: Path, mask_head: str) -> tuple[CarNet, dict[str, Any]]:
     """A network with a new `mask_head` whose shared modules (`tools.carnet.model.SHARED`) come from a
     weights file, frozen (their batch norms stay in eval mode), and that file's state."""
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    if state.get("format") != WEIGHTS_FORMAT:
-        raise ValueError(f"{path}: not a CarNet weights file (format {state.get('format')!r})")
+    state = read_weights(path)
     model = CarNet(tuple(state["widths"]), mask_head)  # type: ignore[arg-type]
     shared = {k: v.float() for k, v in state["model"].items() if k.split(".")[0] in SHARED}
     missing, _ = model.load_state_dict(shared, strict=False)
@@ -298,13 +296,13 @@ def train(s: TrainSettings, out: Path, log: TextIO | None = None) -> dict[str, A
     model, history = train_network(data, s, log, start)
     t_net = time.perf_counter() - t0 - t_data
     feats, which = instance_features(model, data)
-    mean, std = feats.mean(axis=0), feats.std(axis=0) + 1e-6
+    if base is not None:  # the same features: the backbone's statistics and probes, measured on these views
+        mean, std = base["feature_mean"].numpy(), base["feature_std"].numpy()
+    else:
+        mean, std = feats.mean(axis=0), feats.std(axis=0) + 1e-6
     z = (feats - mean) / std
     probes, probe_acc = {}, {}
     held_out = np.random.default_rng([s.seed, 0x4E1D]).random(len(which)) < 0.2  # validation views
-    if base is not None:  # the same features: the backbone's statistics and probes, measured on these views
-        mean, std = base["feature_mean"].numpy(), base["feature_std"].numpy()
-        z = (feats - mean) / std
     for name, labels in PROBE_LABELS.items():
         col = 0 if name == "type" else 1
         y = np.array([labels.index(data.labels[i][col]) for i in which])
@@ -315,8 +313,7 @@ def train(s: TrainSettings, out: Path, log: TextIO | None = None) -> dict[str, A
             w, b, acc = fit_probe(z[~held_out], y[~held_out], len(labels), s.probe_steps, s.seed)
         logits = z[held_out] @ w.T + b
         val = float((logits.argmax(axis=1) == y[held_out]).mean()) if held_out.any() else float("nan")
-        probes[name] = {"labels": list(labels), "weight": torch.from_numpy(np.asarray(w)),
-                        "bias": torch.from_numpy(np.asarray(b))}
+        probes[name] = {"labels": list(labels), "weight": torch.from_numpy(w), "bias": torch.from_numpy(b)}
         probe_acc[name] = {"train": acc, "validation": val}
         if log:
             print(f"probe: {name} on {int((~held_out).sum())} car views, training accuracy {acc:.3f}, "

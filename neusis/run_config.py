@@ -171,6 +171,12 @@ def _preset(name: str, description: str, mode: str | None = None, **fields: obje
     return RunConfig(name=name, description=description, **fields)
 
 
+def _neural_options(**options: object) -> ToolConfig:
+    """The same options for every `neural` backend of the default perception (they must agree on the network)."""
+    return ToolConfig(options={f"{t}/neural": dict(options) for t, b in _PERCEPTION["default"].items()
+                               if b == "neural"})
+
+
 #: The one table of named configurations: `neusis run`, `neusis bench`, `neusis perception eval`,
 #: `neusis worldmodel eval` and the benchmarks all take their names from here.
 PRESETS: dict[str, RunConfig] = {c.name: c for c in (
@@ -181,13 +187,11 @@ PRESETS: dict[str, RunConfig] = {c.name: c for c in (
             planner="lawnmower"),
     _preset("neusis-int8", "the full system with CarNet quantised to int8 (tools/weights/carnet.int8.pt, with its "
             "own colour/type calibration beside it): the float network's accuracy, faster on the CPU",
-            tools=ToolConfig(options={f"{t}/neural": {"int8": True} for t, b in _PERCEPTION["default"].items()
-                                      if b == "neural"})),
+            tools=_neural_options(int8=True)),
     _preset("neusis-lightmask", "the full system with CarNet's light mask head (tools/weights/carnet.lightmask.pt: "
             "the shipped encoder, features and probes with a small mask head, `neusis train perception --mask-head "
             "light --backbone`; its own colour/type calibration beside it): half the multiply-adds",
-            tools=ToolConfig(options={f"{t}/neural": {"weights": LIGHTMASK_WEIGHTS}
-                                      for t, b in _PERCEPTION["default"].items() if b == "neural"})),
+            tools=_neural_options(weights=LIGHTMASK_WEIGHTS)),
     _preset("default-nowm", "CarNet perception, point cloud, tracking, no world model", "none"),
     _preset("default-bbox", "CarNet perception with bbox-centre projection, Bayesian world model",
             projection="bbox_center"),

@@ -3,8 +3,8 @@
 It imports the built-in tool modules, connects back to the parent over an authenticated Unix socket
 (the key comes in the environment), receives the tool configuration, builds and warms up the executor,
 drops the current directory from its import path, caps its own address space (`RLIMIT_AS`: its size
-after start-up plus the memory budget), gives up what it does not need (`reasoner.confine`), then answers requests until told to
-stop or the parent goes away. A program never takes it down: every failure is sent back as an error.
+after start-up plus the memory budget), gives up what it does not need (`reasoner.confine`), then
+answers requests until told to stop or the parent goes away. A program never takes it down: every failure is sent back as an error.
 Answers are pickled by `reasoner.wire` (allow-listed globals, bounded size). After a frame whose
 programs left the worker's memory high, it asks the parent to replace it.
 """

@@ -20,12 +20,13 @@ def _block(cin: int, cout: int, stride: int) -> nn.Sequential:
                          nn.Conv2d(cout, cout, 3, 1, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
 
 
-#: The blocks that hold a batch norm to fold at run time, per mask head.
-BLOCKS = {"full": ("enc0", "enc1", "enc2", "enc3", "dec2", "dec1", "dec0"),
-          "light": ("enc0", "enc1", "enc2", "enc3", "dec2")}
-#: The modules a "light" network shares with a "full" one of the same widths (the encoder, the feature
-#: decoder and the auxiliary heads): what `neusis train perception --backbone` copies and freezes.
-SHARED = ("enc0", "enc1", "enc2", "enc3", "dec2", "aux")
+#: The conv-BN-ReLU blocks of every CarNet (the encoder and the feature decoder), and those only the full mask
+#: decoder adds (`CarNet.blocks`: what the run-time form folds).
+FEATURE_BLOCKS = ("enc0", "enc1", "enc2", "enc3", "dec2")
+FULL_MASK_BLOCKS = ("dec1", "dec0")
+#: The modules a "light" network shares with a "full" one of the same widths (the feature blocks and the
+#: auxiliary heads): what `neusis train perception --backbone` copies and freezes.
+SHARED = (*FEATURE_BLOCKS, "aux")
 
 
 class LightMaskHead(nn.Module):
@@ -71,6 +72,11 @@ class CarNet(nn.Module):
             self.head = LightMaskHead(w1 + w2 + w3, w0)
         # auxiliary per-pixel heads used only in training, so that the features carry colour and type
         self.aux = nn.Conv2d(w1 + w2 + w3, 8 + 2, 1)
+
+    @property
+    def blocks(self) -> tuple[str, ...]:
+        """Names of this network's conv-BN-ReLU blocks."""
+        return FEATURE_BLOCKS + (FULL_MASK_BLOCKS if self.mask_head == "full" else ())
 
     @property
     def feature_dim(self) -> int:

@@ -19,7 +19,7 @@ from mission.vocabulary import CAR_COLORS, CAR_TYPES
 from ..geometry import depth_edges, height_map
 from ..types import Box, box_iou
 from .errors import WeightsError
-from .model import BLOCKS, CarNet
+from .model import CarNet
 from .quantized import CAT_SCALES_WARNING, load_int8
 
 WEIGHTS_FORMAT = "neusis-carnet/1"
@@ -48,9 +48,27 @@ def network_tensor(frame: Frame, device: str = "cpu") -> tuple[torch.Tensor, int
 def prepare_for_inference(model: CarNet, device: str = "cpu") -> CarNet:
     """Put the network in its run-time form, in place: eval mode, batch norms folded, channels-last."""
     model.eval()
-    for name in BLOCKS[model.mask_head]:
+    for name in model.blocks:
         fuse_modules(getattr(model, name), [["0", "1", "2"], ["3", "4", "5"]], inplace=True)
     return model.to(device=device, memory_format=torch.channels_last)
+
+
+def check_format(state: dict[str, Any], source: Path | None = None) -> None:
+    """Refuse a loaded state that is not a CarNet weights file (`WeightsError`)."""
+    if state.get("format") != WEIGHTS_FORMAT:
+        where = f"{source}: " if source is not None else ""
+        raise WeightsError(f"{where}not a CarNet weights file (format {state.get('format')!r}, "
+                           f"expected {WEIGHTS_FORMAT!r})")
+
+
+def read_weights(path: Path) -> dict[str, Any]:
+    """The state saved by `neusis train perception` at `path`, checked to be CarNet's (`WeightsError` if not)."""
+    if not path.is_file():
+        raise WeightsError(f"CarNet weights not found at {path}: train them with `neusis train perception` "
+                           "(or choose other backends, e.g. find=classical)")
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    check_format(state, path)
+    return state
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,9 +99,7 @@ class CarNetRuntime:
 
     def __init__(self, state: dict[str, Any], device: str = "cpu", threshold: float = 0.5,
                  min_pixels: int = 12, depth_edge_rel: float = 0.04, int8_of: Path | None = None) -> None:
-        if state.get("format") != WEIGHTS_FORMAT:
-            raise WeightsError(f"not a CarNet weights file (format {state.get('format')!r}, "
-                               f"expected {WEIGHTS_FORMAT!r})")
+        check_format(state)
         self.int8 = int8_of is not None
         """Whether the network runs in int8 (`tools.carnet.quantized`, from the file beside `int8_of`)."""
         self.model: torch.nn.Module
@@ -155,12 +171,9 @@ class CarNetRuntime:
 def load_runtime(path: Path, device: str = "cpu", int8: bool = False) -> CarNetRuntime:
     """Load CarNet weights saved by `neusis train perception` (in int8 from the file beside them, made by
     `neusis train int8`, when `int8`)."""
-    if not path.is_file():
-        raise WeightsError(f"CarNet weights not found at {path}: train them with `neusis train perception` "
-                           "(or choose other backends, e.g. find=classical)")
+    state = read_weights(path)
     if int8 and device != "cpu":
         raise ValueError(f"int8 CarNet runs on the CPU only: set the device to 'cpu', not {device!r}")
-    state = torch.load(path, map_location="cpu", weights_only=True)
     return CarNetRuntime(state, device=device, int8_of=path if int8 else None)
 
 
