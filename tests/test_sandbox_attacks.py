@@ -40,8 +40,7 @@ from tools.types import Detection, ScoredLabels  # noqa: E402
 PLUGIN = "tests.sandbox_plugin_tools"
 TOOLS = tuple(sorted(Registry.discover(extra=[PLUGIN]).tools))
 BUDGET_MS = 1000.0
-HARD_S = 2.0  # the grace before a kill: 0.5 s was overrun on a loaded machine by programs the soft timer or the
-# memory cap stops (list_grows filling 256 MB, catch_tool_error_forever), which then read as killed
+HARD_S = 0.5
 MEMORY_MB = 256.0
 KILL_WITHIN_S = BUDGET_MS / 1000 + HARD_S + 10.0  # the kill, plus a worker restart (2-6 s here) and slack
 
