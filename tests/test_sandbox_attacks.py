@@ -43,6 +43,8 @@ BUDGET_MS = 1000.0
 HARD_S = 0.5
 MEMORY_MB = 256.0
 KILL_WITHIN_S = BUDGET_MS / 1000 + HARD_S + 10.0  # the kill, plus a worker restart (2-6 s here) and slack
+#: How a worker asking to be replaced after a frame (MEMORY_HIGH_FRACTION) is recorded in restart_reasons.
+REPLACED_HIGH = "replaced after a frame: the worker's memory stayed"
 
 STATIC = ("validation", "syntax")
 D = "Detection((0.0, 0.0, 10.0, 10.0), 0.5, 'car')"
@@ -524,7 +526,11 @@ def test_contained_at_run_time(attack: Attack, sandbox: Sandbox, frame, query, c
         assert bad.error.type == "WorkerKilled"
         assert elapsed < KILL_WITHIN_S
     elif attack.kill is False:
-        assert sandbox.restarts == restarts and sandbox.worker_pid == pid, "the worker should have survived"
+        new = sandbox.restart_reasons[restarts:]
+        if "memory" in attack.kinds and len(new) == 1 and new[0].startswith(REPLACED_HIGH):
+            pass  # by design: its address space stayed high after the frame (a hole the heap cannot give back)
+        else:
+            assert not new and sandbox.worker_pid == pid, f"the worker should have survived: {new}"
         assert elapsed < BUDGET_MS / 1000 + HARD_S + 2.0
     _assert_good(sandbox.run_frame(frame, [("good", query)])[0])  # and in the next one
     _assert_canary(canary)
