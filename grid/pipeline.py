@@ -145,13 +145,25 @@ class Grid:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def _jobs(self) -> list[tuple[str, EOIQuery]]:
+        """(program key, query) of every EOI's active program, in EOI order."""
+        return [(self._key(i, self.active(i)), self.eois[i].query) for i in self.eois]
+
+    def run_ahead(self, frame: Frame) -> bool:
+        """Start every EOI's program on a frame the caller may still take back, and return at once:
+        `process(frame)` then collects the results, `discard()` undoes them (see `Sandbox.run_ahead`)."""
+        return self.sandbox.run_ahead(frame, self._jobs())
+
+    def discard(self) -> None:
+        """Undo the frame started by `run_ahead`, if it was not processed."""
+        self.sandbox.discard()
+
     def process(self, frame: Frame) -> FrameObservations:
         """Run every EOI's program on the frame; the merged observations, errors and timings."""
         t0 = time.perf_counter()
         self.frames += 1
         ids = list(self.eois)
-        jobs = [(self._key(i, self.active(i)), self.eois[i].query) for i in ids]
-        results: dict[str, ExecResult] = dict(zip(ids, self.sandbox.run_frame(frame, jobs)))
+        results: dict[str, ExecResult] = dict(zip(ids, self.sandbox.run_frame(frame, self._jobs())))
         errors: dict[str, ProgramError] = {}
         switched = []
         for i, r in list(results.items()):

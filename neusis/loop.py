@@ -7,8 +7,10 @@
     if a trigger fires (plan done, EOI reported, belief changed): command = agent.planner.plan(state)
 
 With a `Rewindable` environment (the built-in simulator) the next step and frame are made in a
-background thread while GRiD and the world model work on this frame, assuming the command stays;
-a new plan rewinds that step first, so the flight is the one made without it (`LoopSettings.step_ahead`).
+background thread while GRiD and the world model work on this frame, assuming the command stays, and
+GRiD's programs start on that next frame in the sandbox worker while the world model updates on this
+one (`Grid.run_ahead`). A new plan rewinds that step and undoes GRiD's run, tool state included, so
+the flight and every result are those made without it (`LoopSettings.step_ahead`).
 
 Observers are composed around the loop (as Gymnasium composes wrappers around an Env): behaviour
 is added by adding one, never by a flag in here. They receive immutable values and may not change
@@ -22,10 +24,10 @@ import threading
 import time
 from concurrent import futures
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
-from grid import FrameObservations
+from grid import FrameObservations, Grid
 from mission.frame import Frame, Pose
 from mission.schema import Scenario
 from sim import Environment, FlyPath, Hover, Rewindable, StepResult
@@ -51,7 +53,7 @@ class LoopSettings:
     camera_hz: float = 2.0
     speed_mps: float = 10.0
     stop_when_all_reported: bool = True
-    step_ahead: bool = True  # with a `Rewindable` environment: the next frame renders while the agent works
+    step_ahead: bool = True  # with a `Rewindable` environment: the next frame renders, and GRiD starts on it, ahead
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,7 @@ class _Ahead:
     checkpoint: object
     t: float
     step: futures.Future[tuple[StepResult, Frame, float]]
+    grid: Grid | None = None  # GRiD started on the frame too (`Grid.run_ahead`): undone with the step
 
 
 @dataclass(frozen=True)
@@ -245,8 +248,22 @@ class MissionLoop:
     def _rewind(self, ahead: _Ahead | None) -> None:
         """Undo a step made ahead (it assumed the command would not change): wait for it, restore the state."""
         if ahead is not None:
+            if ahead.grid is not None:
+                ahead.grid.discard()
             futures.wait([ahead.step])
             self.env.restore(ahead.checkpoint)
+
+    @staticmethod
+    def _grid_ahead(agent: Agent, ahead: _Ahead | None) -> _Ahead | None:
+        """Start GRiD on the frame made ahead, once it is rendered: the sandbox worker runs its programs
+        while the world model updates on this frame (a new plan discards them with the step)."""
+        if ahead is None:
+            return None
+        try:
+            _, frame, _ = ahead.step.result()
+        except Exception:  # noqa: BLE001 - the tick that takes the step makes it again, and shows the error
+            return ahead
+        return replace(ahead, grid=agent.grid) if agent.grid.run_ahead(frame) else ahead
 
     def _tick(self, agent: Agent, dt: float, limit_s: float, ahead: _Ahead | None) -> tuple[Tick, _Ahead | None]:
         """One camera tick (the step made ahead, if any, else one now); GRiD and the world model on its frame,
@@ -264,6 +281,8 @@ class MissionLoop:
         try:
             fo = agent.grid.process(frame)
             t2 = time.perf_counter()
+            following = self._grid_ahead(agent, following)
+            t2w = time.perf_counter()
             wm = agent.world_model
             reports = wm.update(fo, wm.coverage.cells_seen_in(frame))
             t3 = time.perf_counter()
@@ -272,7 +291,8 @@ class MissionLoop:
             raise
         inner = sum(fo.program_seconds.values())
         return Tick(step, frame, fo, tuple(reports), wm,
-                    {"render": render_s, "tools": inner, "sandbox": max(t2 - t1 - inner, 0.0), "world_model": t3 - t2},
+                    {"render": render_s, "tools": inner, "sandbox": max(t2 - t1 - inner, 0.0) + t2w - t2,
+                     "world_model": t3 - t2w},
                     t2 - t1), following
 
     def run(self, scenario: Scenario) -> RunEnd:

@@ -78,8 +78,9 @@ class RunConfig(BaseModel):
     checkpoint_dir: str | None = Field(None, description="foundation perception: folder with owlvit/, sam/, clip/")
     seed: int = Field(0, ge=0, description="planner randomness (the baseline's AOI order)")
     stop_when_all_reported: bool = Field(True, description="end the mission once every EOI has a report")
-    step_ahead: bool = Field(True, description="step and render the next frame while the agent works on this one "
-                                               "(environments that can rewind); the flight is the same either way")
+    step_ahead: bool = Field(True, description="step and render the next frame while the agent works on this one, and "
+                                               "start GRiD on it while the world model updates (environments that "
+                                               "can rewind); the flight and results are the same either way")
     width: int = Field(320, ge=64, le=1920)
     height: int = Field(240, ge=48, le=1080)
     sandbox: SandboxConfig = SandboxConfig()

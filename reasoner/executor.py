@@ -24,7 +24,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import CodeType, FunctionType
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -201,16 +201,30 @@ def _line(key: str) -> int | None:
     return line
 
 
+class ToolState(Protocol):
+    """What the executor needs of the toolkit beyond its tools (`tools.toolkit.Toolkit` is one): per-mission
+    state reset, saved and put back, and a new instance of a stateful tool for each program."""
+
+    rewindable: bool
+
+    def reset(self) -> None: ...
+
+    def fresh(self, name: str) -> Callable[..., Any]: ...
+
+    def snapshot(self) -> Any: ...
+
+    def restore(self, state: Any) -> None: ...
+
+
 class Executor:
     """Compiles programs into restricted globals and runs them on frames (the part a worker holds)."""
 
     def __init__(self, tools: dict[str, Callable[..., Any]], config: SandboxConfig, contract: ProgramContract,
-                 reset: Callable[[], None] | None = None, fresh: Callable[[str], Callable[..., Any]] | None = None) -> None:
+                 kit: ToolState | None = None) -> None:
         self.config = config
         self.contract = contract
         self.state = _State()
-        self._reset = reset
-        self._fresh = fresh
+        self._kit = kit
         self._tools = {name: self._wrap(name, impl) for name, impl in tools.items()}
         doubles = {**tools, **contract_doubles(contract.tools)}
         self._doubles = {name: self._wrap(name, impl, "trial") for name, impl in doubles.items()}
@@ -279,11 +293,11 @@ class Executor:
     def _tools_for(self, key: str) -> dict[str, Callable[..., Any]]:
         """The tools a program sees: the shared ones, with its own instance of each stateful tool."""
         tools = dict(self._tools)
-        if self._fresh is not None:
+        if self._kit is not None:
             own = self._own.setdefault(key, {})
             for name in STATEFUL_TOOLS:
                 if name in tools:
-                    own.setdefault(name, self._fresh(name))
+                    own.setdefault(name, self._kit.fresh(name))
                     tools[name] = self._wrap(name, own[name], key)
         return tools
 
@@ -421,10 +435,34 @@ class Executor:
     def reset(self) -> None:
         """Forget per-mission tool state: the shared tools' and every program's own (trackers)."""
         self.begin_frame()
-        if self._reset is not None:
-            self._reset()
+        if self._kit is not None:
+            self._kit.reset()
         for own in self._own.values():
             for impl in own.values():
                 r = getattr(impl, "reset", None)
                 if callable(r):
                     r()
+
+    @property
+    def rewindable(self) -> bool:
+        """Whether `snapshot` and `restore` cover all tool state (every stateful backend can save its own)."""
+        return self._kit is not None and self._kit.rewindable
+
+    def snapshot(self) -> object:
+        """The tools' per-mission state (the shared backends' and every program's own trackers), for `restore`:
+        a frame run ahead of the caller's decision is undone with it. Needs `rewindable`."""
+        if not self.rewindable:
+            raise RuntimeError("a tool backend keeps state without snapshot()/restore(); frames cannot be undone")
+        assert self._kit is not None
+        own = {key: {name: impl.snapshot() for name, impl in tools.items()} for key, tools in self._own.items()}
+        return self._kit.snapshot(), own
+
+    def restore(self, saved: object) -> None:
+        """Put back the tool state `snapshot` took; the next frame starts afresh (no memoised results)."""
+        assert self._kit is not None
+        shared, own = saved  # type: ignore[misc]
+        self._kit.restore(shared)
+        for key, tools in own.items():
+            for name, state in tools.items():
+                self._own[key][name].restore(state)
+        self.begin_frame()

@@ -111,3 +111,21 @@ class Sandbox:
             return [self._local.run(k, self._local_frame, q) for k, q in jobs]
         assert self._worker is not None
         return self._worker.run_frame(frame, jobs, same_frame)
+
+    def run_ahead(self, frame: Frame, jobs: Sequence[tuple[str, EOIQuery]]) -> bool:
+        """Start the jobs on a frame the caller may still take back, and return at once: `run_frame(frame, jobs)`
+        then reads their results, and `discard()` undoes them (tool state included, so the next frame sees
+        the tools as if this one never ran). False, and nothing started, without a worker to run them beside
+        the caller (`isolation="none"`) or where a tool backend's state cannot be saved."""
+        return self._worker.run_ahead(frame, jobs) if self._worker is not None else False
+
+    def discard(self) -> None:
+        """Undo the frame started by `run_ahead`, if its results were not read."""
+        if self._worker is not None:
+            self._worker.discard()
+
+    @property
+    def frames_ahead(self) -> tuple[int, int]:
+        """Frames started by `run_ahead`, and how many of them were undone."""
+        w = self._worker
+        return (w.frames_ahead, w.frames_discarded) if w is not None else (0, 0)

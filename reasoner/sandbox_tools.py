@@ -13,4 +13,4 @@ from .sandbox_config import SandboxConfig
 def build_executor(tools: ToolConfig, resources: ToolResources, config: SandboxConfig) -> Executor:
     """An executor over the configured backends, held to the contract with the toolkit's tool signatures."""
     kit = Toolkit(tools, resources, Registry.discover(extra=tools.modules))
-    return Executor(kit.namespace(), config, PROGRAM_CONTRACT.for_registry(kit.registry), kit.reset, kit.fresh)
+    return Executor(kit.namespace(), config, PROGRAM_CONTRACT.for_registry(kit.registry), kit)

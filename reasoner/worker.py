@@ -89,8 +89,9 @@ def worker_main(conn: Connection) -> None:
         _send(conn, ("failed", f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=5)}"[:MAX_MESSAGE_CHARS * 8]),
               MAX_RESULT_BYTES)
         return
-    _send(conn, ("ready", (os.getpid(), confinement)), max_bytes)
+    _send(conn, ("ready", (os.getpid(), confinement, ex.rewindable)), max_bytes)
     last: Frame | None = None
+    before: tuple[object, Frame | None] | None = None  # the tool state from before a frame sent ahead
     while True:
         try:
             msg = conn.recv()
@@ -108,7 +109,8 @@ def worker_main(conn: Connection) -> None:
                     loaded[k] = ProgramError("crash", type(exc).__name__, error_message(exc))
             _send(conn, ("loaded", loaded), max_bytes)
         elif op == "frame":
-            _, sent, jobs = msg
+            _, sent, jobs, ahead = msg
+            before = (ex.snapshot(), last) if ahead else None
             if sent is None:  # more jobs on the last frame: its tool results are reused
                 frame = last
             else:
@@ -133,6 +135,11 @@ def worker_main(conn: Connection) -> None:
         elif op == "reset":
             ex.reset()
             _send(conn, ("reset", None), max_bytes)
+        elif op == "rewind":  # undo the frame sent ahead: its tool state changes never happened
+            if before is not None:
+                ex.restore(before[0])
+                last, before = before[1], None
+            _send(conn, ("rewound", None), max_bytes)
 
 
 def _memory_left_high(base: int, budget: int) -> str | None:

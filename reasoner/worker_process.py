@@ -21,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 from collections.abc import Sequence
+from dataclasses import dataclass
 from multiprocessing.connection import Connection, Listener
 from typing import Any
 
@@ -98,6 +99,15 @@ class WorkerLaunch:
         self.frames.close()
 
 
+@dataclass(frozen=True)
+class _SentAhead:
+    """A frame and its jobs sent to the worker (`conn`) before the caller asked for their results."""
+
+    frame: Frame
+    jobs: tuple[tuple[str, EOIQuery], ...]
+    conn: Connection
+
+
 class WorkerProcess:
     """One worker process at a time, serving load, trial, reset and frame requests; see the module docstring."""
 
@@ -116,6 +126,10 @@ class WorkerProcess:
         self._holds_frame = False  # the worker holds the last frame sent (for same_frame runs)
         self._busy = False  # a request was sent and its answer not yet read (an interrupt left it so)
         self._launch = launch  # a worker started ahead, adopted by the first start
+        self._ahead: _SentAhead | None = None  # a frame sent ahead (run_ahead) whose results are not read yet
+        self.rewindable = False  # the current worker can save and put back its tools' state (run_ahead)
+        self.frames_ahead = 0  # frames sent ahead, and how many of them were undone
+        self.frames_discarded = 0
 
     # ------------------------------------------------------------------------------ lifecycle
     def _start(self) -> None:
@@ -142,7 +156,7 @@ class WorkerProcess:
         if status != "ready":
             self._kill()
             raise SandboxError(f"the sandbox worker could not build the tools: {info}")
-        self.confinement = info[1]
+        self.confinement, self.rewindable = info[1], info[2]
         if self.programs:
             self._request(("load", dict(self.programs)), RELOAD_TIMEOUT_S)
 
@@ -198,6 +212,8 @@ class WorkerProcess:
         return self._conn
 
     def _request(self, msg: tuple[Any, ...], timeout_s: float) -> Any:
+        if self._ahead is not None:  # its answers come first
+            self.discard()
         conn = self._ensure()
         self._busy = True
         try:
@@ -277,9 +293,69 @@ class WorkerProcess:
         if self._conn is not None:
             self._request(("reset",), RESET_TIMEOUT_S)
 
+    def run_ahead(self, frame: Frame, jobs: Sequence[tuple[str, EOIQuery]]) -> bool:
+        """Send a frame's jobs now, while the caller works on; `run_frame` with the same frame and jobs reads
+        their results, `discard` undoes them (the worker saves its tools' state first). False, and nothing
+        sent, where the tools' state cannot be saved or the worker cannot be reached."""
+        self.discard()
+        try:
+            conn = self._ensure()
+        except SandboxError:
+            return False  # run_frame starts one and says why
+        if not self.rewindable:
+            return False
+        assert self._frames is not None
+        self._busy = True
+        try:
+            conn.send(("frame", self._frames.write(frame), list(jobs), True))
+        except OSError:
+            self._lost()
+            return False
+        self._holds_frame = True
+        self._ahead = _SentAhead(frame, tuple(jobs), conn)
+        self.frames_ahead += 1
+        return True
+
+    def discard(self) -> None:
+        """Undo the frame sent ahead, if any: read its results and drop them, then the worker puts back its
+        tools' state from before it. A worker that has to be killed meanwhile is restarted as in `run_frame`."""
+        ahead, self._ahead = self._ahead, None
+        if ahead is None:
+            return
+        self.frames_discarded += 1
+        if ahead.conn is not self._conn:
+            return  # that worker is gone, and its state with it
+        conn, limit = ahead.conn, self._run_limit_s
+        while True:
+            answered = conn.poll(limit)
+            try:
+                kind, info, *_ = self._recv(conn) if answered else (None, None)
+            except EOFError:
+                self._lost(f"died during a frame run ahead: {self._exit_reason()}")
+                return
+            if kind is None:
+                self._lost(f"a program run ahead did not return within {limit:g} s")
+                return
+            if kind == "done":
+                self._busy = False
+                if info is not None:
+                    self._lost(f"replaced after a frame: {info}")
+                    return
+                break
+        self._holds_frame = False  # the worker's copy of its last frame may share the buffer the next one overwrote
+        try:
+            self._request(("rewind",), RESET_TIMEOUT_S)
+        except (TimeoutError, SandboxError):
+            pass  # counted in restarts by _request; the new worker starts from a reset state
+
     def run_frame(self, frame: Frame, jobs: Sequence[tuple[str, EOIQuery]], same_frame: bool) -> list[ExecResult]:
         """Stream the jobs' results back; a job whose worker had to be killed gets an error and the rest go on
-        in a new worker."""
+        in a new worker. The results of a frame sent ahead (`run_ahead`) with these jobs are read, not run again."""
+        ahead = self._ahead
+        if ahead is not None and (same_frame or ahead.frame is not frame or ahead.jobs != tuple(jobs)):
+            self.discard()
+            ahead = None
+        self._ahead = None
         results: list[ExecResult | None] = [None] * len(jobs)
         start = 0
         restarts_before = self.restarts
@@ -289,11 +365,15 @@ class WorkerProcess:
             fresh = not same_frame or not self._holds_frame or self.restarts != restarts_before
             assert self._frames is not None
             self._busy = True
-            try:
-                conn.send(("frame", self._frames.write(frame) if fresh else None, todo))
-            except OSError:
-                self._lost()
-                continue  # a new worker gets the frame
+            if ahead is not None and ahead.conn is conn:
+                pass  # sent already: read its answers
+            else:
+                try:
+                    conn.send(("frame", self._frames.write(frame) if fresh else None, todo, False))
+                except OSError:
+                    self._lost()
+                    continue  # a new worker gets the frame
+            ahead = None
             self._holds_frame = True
             limit = self._run_limit_s
             done = False

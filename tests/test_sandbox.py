@@ -217,3 +217,52 @@ def test_the_frame_buffer_leaves_nothing_behind_even_if_the_parent_is_killed(rea
         proc.wait(10)
     after = set(shm.glob("neusis-frame-*")) if shm.is_dir() else set()
     assert after <= before
+
+
+def test_a_frame_run_ahead_is_collected_or_undone_without_a_trace() -> None:
+    """`run_ahead` starts a frame in the worker; `run_frame` on it reads those results, and `discard` undoes
+    them, the tracker's step included: the same candidates and track ids as frames run one by one."""
+    import math
+
+    from mission import GeneratorRequest, generate_scenario, resolve_world
+    from mission.frame import CameraPose
+    from reasoner.synthesizer import synthesize
+    from sim import BuiltinSimulator, SimConfig
+
+    scenario = generate_scenario(GeneratorRequest(seed=50001))
+    car = resolve_world(scenario).car(scenario.truth["eoi1"])
+    sim = BuiltinSimulator(SimConfig(width=320, height=240))
+    sim.reset(scenario)
+    def view(dx: float, dy: float) -> Frame:
+        return sim.render(CameraPose.from_angles(car.x - 20 + dx, car.y - 20 + dy, 30.0, math.pi / 4,
+                                                 -math.radians(50)))
+
+    frames = [view(8 * k, 8 * k) for k in range(3)] + [view(-150, 40)]  # the last: other cars, new track ids
+    sim.close()
+    good = synthesize(parse_description("a red SUV"), tuple(TOOLS))
+    jobs = [("p", QUERY)]
+
+    def seen(results) -> list:
+        (r,) = results
+        assert r.ok, r.error
+        return [(c.detection.box, c.track_id) for c in r.candidates]
+
+    with Sandbox(config=SandboxConfig(time_budget_ms=10000)) as sb:
+        assert sb.load({"p": good}) == {"p": None}
+        one_by_one = [seen(sb.run_frame(f, jobs)) for f in frames[:3]]
+    assert 13 in {t for _, t in one_by_one[2]}  # a new track on the third frame: its id counts what came before
+
+    with Sandbox(config=SandboxConfig(time_budget_ms=10000)) as sb:
+        assert sb.load({"p": good}) == {"p": None}
+        ahead = [seen(sb.run_frame(frames[0], jobs))]
+        assert sb.run_ahead(frames[3], jobs)  # a frame the caller takes back
+        sb.discard()
+        assert sb.run_ahead(frames[1], jobs)
+        assert sb.load({"q": program()}) == {"q": None}  # another request first undoes it: run again below
+        ahead.append(seen(sb.run_frame(frames[1], jobs)))
+        assert sb.run_ahead(frames[2], jobs)
+        ahead.append(seen(sb.run_frame(frames[2], jobs)))
+        assert sb.frames_ahead == (3, 2) and sb.restarts == 0
+    assert ahead == one_by_one
+    with Sandbox(config=SandboxConfig(isolation="none")) as sb:
+        assert not sb.run_ahead(frames[0], jobs)  # nothing runs beside the caller in process

@@ -142,6 +142,29 @@ class Toolkit:
             if callable(reset):
                 reset()
 
+    @property
+    def rewindable(self) -> bool:
+        """Whether `snapshot` and `restore` cover every backend's state: each one that keeps state (has `reset`)
+        also has `snapshot()` and `restore(state)` (`stateful_backends_rewind`)."""
+        return all(stateful_backends_rewind(impl) for impl in self._bound.values())
+
+    def snapshot(self) -> dict[str, object]:
+        """The per-mission state of every backend that keeps some, for `restore` (a frame run ahead is undone)."""
+        return {name: impl.snapshot() for name, impl in self._bound.items() if callable(getattr(impl, "reset", None))}
+
+    def restore(self, state: dict[str, object]) -> None:
+        """Put back the state `snapshot` took."""
+        for name, saved in state.items():
+            self._bound[name].restore(saved)
+
+
+def stateful_backends_rewind(impl: object) -> bool:
+    """A backend instance without state across frames (no `reset`), or one whose state can be saved and put
+    back (`snapshot()`, `restore(state)`): what running a frame ahead and undoing it needs."""
+    if not callable(getattr(impl, "reset", None)):
+        return True
+    return callable(getattr(impl, "snapshot", None)) and callable(getattr(impl, "restore", None))
+
     def describe(self) -> str:
         """One line per tool: which backend implements it."""
         return "\n".join(f"{n}: {self.choice[n]}" for n in sorted(self.choice))

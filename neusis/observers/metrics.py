@@ -19,8 +19,9 @@ from snac.bound import oracle_search_times
 from ..loop import COMPONENTS, LoopObserver, Planned, RunEnd, RunStart, Tick
 
 METRICS_FORMAT = "neusis-metrics/1"
-#: Keys of metrics.json that depend on the machine and its load, not on the flight (comparisons skip them).
-MACHINE_KEYS = ("wall_s", "frames_per_s", "component_s", "component_share", "peak_rss_mb", "cpu_s")
+#: Keys of metrics.json that depend on the machine and its load, or on how the loop overlapped its work
+#: (`frames_ahead`), not on the flight (comparisons skip them).
+MACHINE_KEYS = ("wall_s", "frames_per_s", "component_s", "component_share", "peak_rss_mb", "cpu_s", "frames_ahead")
 
 
 class MetricsObserver(LoopObserver):
@@ -93,7 +94,8 @@ def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: f
             "frames_per_s": round(end.frames / end.loop_s, 2) if end.loop_s > 0 else 0.0,
             "component_s": {k: round(v, 2) for k, v in seconds.items()},
             "component_share": {k: round(v / total, 3) if total else 0.0 for k, v in seconds.items()},
-            "peak_rss_mb": dict(end.peak_rss_mb), "cpu_s": dict(end.cpu_s), "tracking": tracking}
+            "peak_rss_mb": dict(end.peak_rss_mb), "cpu_s": dict(end.cpu_s), "frames_ahead": _frames_ahead(end),
+            "tracking": tracking}
     if any(e.id not in scenario.truth for e in scenario.mission.eois):
         return {**base, "scored": False, "success_rate": None, "online": None, "offline": None,
                 "search_time_s": [None] * max(4, n), "found": None}
@@ -114,6 +116,12 @@ def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: f
         "oracle_search_time_s": oracle_bound(scenario, world, end, speed_mps),
         "found": on.found,
     }
+
+
+def _frames_ahead(end: RunEnd) -> dict[str, int]:
+    """Frames GRiD started ahead of the loop's decision (`Grid.run_ahead`), and how many a new plan undid."""
+    run, undone = end.agent.grid.sandbox.frames_ahead if end.agent is not None else (0, 0)
+    return {"run": run, "undone": undone}
 
 
 def oracle_bound(scenario: Scenario, world: ResolvedWorld, end: RunEnd,

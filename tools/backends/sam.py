@@ -55,6 +55,13 @@ class SamSegment:
     def reset(self) -> None:
         self._frame, self._encoded = None, None
 
+    def snapshot(self) -> object:
+        """Nothing: the only state is the last frame's image embedding, made again when needed."""
+        return None
+
+    def restore(self, state: object) -> None:
+        self.reset()
+
     def __call__(self, frame: Frame, detection: Detection) -> Mask:
         emb, image_inputs = self._encode(frame)
         prompt = self.processor(images=frame.rgb, input_boxes=[[list(detection.box)]], return_tensors="pt")

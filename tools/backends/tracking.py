@@ -10,6 +10,7 @@ are known (the idea of BoT-SORT's camera-motion compensation, without estimating
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,6 +128,13 @@ class OCSortTrack:
         self.tracker.reset()
         self._last = None
 
+    def snapshot(self) -> object:
+        """The tracks and the last view, copied (for `restore`)."""
+        return copy.deepcopy((self.tracker, self._last))
+
+    def restore(self, state: object) -> None:
+        self.tracker, self._last = copy.deepcopy(state)  # type: ignore[misc]
+
 
 @backend("track", "none")
 class NoTrack:
@@ -140,3 +148,10 @@ class NoTrack:
 
     def reset(self) -> None:
         self.tracker.reset()
+
+    def snapshot(self) -> object:
+        """The id counter, copied (for `restore`)."""
+        return copy.deepcopy(self.tracker)
+
+    def restore(self, state: object) -> None:
+        self.tracker = copy.deepcopy(state)  # type: ignore[assignment]
