@@ -36,6 +36,7 @@ from mission import GeneratorRequest, TRAINING_SEEDS, generate_scenario
 from mission.frame import CameraPose, Frame
 from mission.io import atomic_write, atomic_write_text, file_sha256
 from sim import BuiltinSimulator, SimConfig
+from tools.carnet.errors import WeightsError
 from tools.carnet.model import MASK_HEADS, SHARED, CarNet
 from tools.carnet.runtime import PROBE_LABELS, WEIGHTS_FORMAT, CarNetRuntime, network_input, read_weights
 from tools.toolkit import CARNET_WEIGHTS, LIGHTMASK_WEIGHTS, WEIGHTS_DIR
@@ -385,6 +386,12 @@ def cmd_train(args: argparse.Namespace) -> int:
     if s.backbone is not None and out.resolve() == Path(s.backbone).resolve():
         print(f"neusis: error: --out {out} would replace the backbone it trains on", file=sys.stderr)
         return 2
+    if s.backbone is not None:
+        try:  # before the minutes of rendering training data
+            load_backbone(Path(s.backbone), s.mask_head)
+        except (WeightsError, ValueError) as exc:
+            print(f"neusis: error: --backbone: {exc}", file=sys.stderr)
+            return 2
     record = train(s, out, log=sys.stderr)
     m = record["meta"]
     print(f"{out}: {m['frames']} frames, {m['car_views']} car views; data {m['data_s']} s, network "

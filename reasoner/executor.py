@@ -29,6 +29,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from mission.frame import Frame
+from tools.toolkit import keeps_state
 from tools.types import Detection
 
 from .contract import ProgramContract, ToolError
@@ -439,9 +440,8 @@ class Executor:
             self._kit.reset()
         for own in self._own.values():
             for impl in own.values():
-                r = getattr(impl, "reset", None)
-                if callable(r):
-                    r()
+                if keeps_state(impl):
+                    impl.reset()  # type: ignore[attr-defined]
 
     @property
     def rewindable(self) -> bool:
@@ -454,7 +454,8 @@ class Executor:
         if not self.rewindable:
             raise RuntimeError("a tool backend keeps state without snapshot()/restore(); frames cannot be undone")
         assert self._kit is not None
-        own = {key: {name: impl.snapshot() for name, impl in tools.items()} for key, tools in self._own.items()}
+        own = {key: {name: impl.snapshot() for name, impl in tools.items() if keeps_state(impl)}
+               for key, tools in self._own.items()}
         return self._kit.snapshot(), own
 
     def restore(self, saved: object) -> None:
@@ -462,7 +463,10 @@ class Executor:
         assert self._kit is not None
         shared, own = saved  # type: ignore[misc]
         self._kit.restore(shared)
-        for key, tools in own.items():
-            for name, state in tools.items():
-                self._own[key][name].restore(state)
+        for key, tools in self._own.items():
+            for name, impl in tools.items():
+                if name in own.get(key, {}):
+                    impl.restore(own[key][name])
+                elif keeps_state(impl):  # made after the snapshot: it had no state then
+                    impl.reset()
         self.begin_frame()

@@ -116,7 +116,8 @@ class Sandbox:
         """Start the jobs on a frame the caller may still take back, and return at once: `run_frame(frame, jobs)`
         then reads their results, and `discard()` undoes them (tool state included, so the next frame sees
         the tools as if this one never ran). False, and nothing started, without a worker to run them beside
-        the caller (`isolation="none"`) or where a tool backend's state cannot be saved."""
+        the caller (`isolation="none"`) or where a tool backend's state cannot be saved. A worker that has
+        to be killed while it runs such a frame is restarted and counted as any other (`restarts`)."""
         return self._worker.run_ahead(frame, jobs) if self._worker is not None else False
 
     def discard(self) -> None:

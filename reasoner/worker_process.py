@@ -61,7 +61,8 @@ class WorkerLaunch:
     def __init__(self, frames: FrameWriter | None = None) -> None:
         key = secrets.token_bytes(16)
         self._tmp = tempfile.TemporaryDirectory(prefix="neusis-sandbox-")
-        address = os.path.join(self._tmp.name, "socket")
+        self.socket_dir = self._tmp.name  # holds the socket until the worker connects or the launch is closed
+        address = os.path.join(self.socket_dir, "socket")
         self._listener: Listener | None = Listener(address, family="AF_UNIX", authkey=key)
         self.frames = frames if frames is not None else FrameWriter()
         # the worker imports what this process can (plugin tool modules included)

@@ -200,6 +200,9 @@ def test_stepping_ahead_changes_nothing_but_the_wall_time(tmp_path: Path) -> Non
     assert a["status"] == b["status"] == "time_limit" and a["frames"] == 80
     assert log.count("checkpoint") == a["frames"] - 1  # every tick but the last made the next one ahead
     assert log.count("restore") == len(plans) - 1  # each new plan after the first rewound one step
+    # GRiD ran every frame made ahead, and each rewind undid its run too
+    assert a["frames_ahead"] == {"run": a["frames"] - 1, "undone": len(plans) - 1}
+    assert b["frames_ahead"] == {"run": 0, "undone": 0}
     assert len(plans) >= 3
 
     def timeless(events: list[dict]) -> list[dict]:

@@ -123,6 +123,12 @@ def test_a_light_mask_head_trained_on_a_backbone_keeps_its_features_and_probes(
     assert main(["train", "perception", "--mask-head", "light", "--backbone", str(tiny_weights),
                  "--out", str(tiny_weights)]) == 2
     assert "replace the backbone" in capsys.readouterr().err and tiny_weights.read_bytes() == before
+    for bad, says in ((tmp_path / "missing.pt", "not found"), (tmp_path / "notes.txt", "not a CarNet weights file")):
+        if bad.suffix == ".txt":
+            bad.write_text("not a checkpoint")
+        assert main(["train", "perception", "--mask-head", "light", "--backbone", str(bad),
+                     "--out", str(tmp_path / "light.pt")]) == 2  # refused before any training data is made
+        assert says in capsys.readouterr().err and not (tmp_path / "light.pt").exists()
     with pytest.raises(ValueError, match="mask_head"):
         CarNet(mask_head="quarter")
 

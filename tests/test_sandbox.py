@@ -153,7 +153,7 @@ def test_a_worker_started_ahead_is_adopted_or_ended(real_frame) -> None:
         assert sb.run_frame(real_frame, [("p", QUERY)])[0].ok
     assert launch.proc.poll() is not None  # the sandbox stopped it
     unused = WorkerLaunch()
-    folder = Path(unused._tmp.name)
+    folder = Path(unused.socket_dir)
     unused.close()
     assert unused.proc.poll() is not None and not folder.exists()
     given = WorkerLaunch()
@@ -266,3 +266,20 @@ def test_a_frame_run_ahead_is_collected_or_undone_without_a_trace() -> None:
     assert ahead == one_by_one
     with Sandbox(config=SandboxConfig(isolation="none")) as sb:
         assert not sb.run_ahead(frames[0], jobs)  # nothing runs beside the caller in process
+
+
+def test_a_backend_whose_state_cannot_be_saved_turns_running_ahead_off(real_frame) -> None:
+    """The shipped backends can save their state (`Toolkit.rewindable`); a stateful one without `snapshot()`
+    makes `run_ahead` decline, so nothing is run that could not be undone, and frames still run in turn."""
+    from tools.toolkit import ToolConfig, Toolkit
+
+    assert Toolkit().rewindable
+    tools = ToolConfig(modules=["tests.stateful_plugin_tools"], backends={"track": "reset-only"})
+    assert not Toolkit(tools).rewindable
+    code = program("return [Candidate(t.detection, project_to_3d(frame, segment(frame, t.detection)), track_id=t.id) "
+                   "for t in track(frame, find(frame, 'car'))]")
+    with Sandbox(tools, config=SandboxConfig(time_budget_ms=10000)) as sb:
+        assert sb.load({"p": code}) == {"p": None}
+        assert not sb.run_ahead(real_frame, [("p", QUERY)]) and sb.frames_ahead == (0, 0)
+        (res,) = sb.run_frame(real_frame, [("p", QUERY)])
+        assert res.ok and res.candidates and res.candidates[0].track_id == 1

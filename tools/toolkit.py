@@ -75,6 +75,19 @@ def _check_signature(tool_func: Callable[..., Any], impl: Callable[..., Any], wh
         raise RegistryError(f"backend {where} takes ({', '.join(got)}) but the tool takes ({', '.join(want)})")
 
 
+def keeps_state(impl: object) -> bool:
+    """A backend instance that keeps state across frames: it has `reset()` (a tracker)."""
+    return callable(getattr(impl, "reset", None))
+
+
+def stateful_backends_rewind(impl: object) -> bool:
+    """A backend instance without state across frames, or one whose state can be saved and put back
+    (`snapshot()`, `restore(state)`): what running a frame ahead and undoing it needs."""
+    if not keeps_state(impl):
+        return True
+    return callable(getattr(impl, "snapshot", None)) and callable(getattr(impl, "restore", None))
+
+
 class Toolkit:
     """The tools as programs call them: `toolkit.find(frame, "car")`, or `toolkit.namespace()`."""
 
@@ -138,9 +151,8 @@ class Toolkit:
     def reset(self) -> None:
         """Forget per-mission state (tracks) in every backend that keeps some."""
         for impl in self._bound.values():
-            reset = getattr(impl, "reset", None)
-            if callable(reset):
-                reset()
+            if keeps_state(impl):
+                impl.reset()  # type: ignore[attr-defined]
 
     @property
     def rewindable(self) -> bool:
@@ -150,20 +162,12 @@ class Toolkit:
 
     def snapshot(self) -> dict[str, object]:
         """The per-mission state of every backend that keeps some, for `restore` (a frame run ahead is undone)."""
-        return {name: impl.snapshot() for name, impl in self._bound.items() if callable(getattr(impl, "reset", None))}
+        return {name: impl.snapshot() for name, impl in self._bound.items() if keeps_state(impl)}  # type: ignore[attr-defined]
 
     def restore(self, state: dict[str, object]) -> None:
         """Put back the state `snapshot` took."""
         for name, saved in state.items():
             self._bound[name].restore(saved)
-
-
-def stateful_backends_rewind(impl: object) -> bool:
-    """A backend instance without state across frames (no `reset`), or one whose state can be saved and put
-    back (`snapshot()`, `restore(state)`): what running a frame ahead and undoing it needs."""
-    if not callable(getattr(impl, "reset", None)):
-        return True
-    return callable(getattr(impl, "snapshot", None)) and callable(getattr(impl, "restore", None))
 
     def describe(self) -> str:
         """One line per tool: which backend implements it."""

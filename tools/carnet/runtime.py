@@ -66,7 +66,11 @@ def read_weights(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise WeightsError(f"CarNet weights not found at {path}: train them with `neusis train perception` "
                            "(or choose other backends, e.g. find=classical)")
-    state = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - torch raises several kinds for a file that is not a checkpoint
+        raise WeightsError(f"{path} is not a CarNet weights file ({type(exc).__name__}: "
+                           f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
     check_format(state, path)
     return state
 
