@@ -294,6 +294,25 @@ class WorkerProcess:
         if self._conn is not None:
             self._request(("reset",), RESET_TIMEOUT_S)
 
+    def _answer(self, conn: Connection, limit_s: float) -> tuple[str | None, Any, list[Any]]:
+        """The worker's next answer to a frame: ("result", job index, [result]), ("done", a reason to replace
+        it or None, []), ("gone", None, []) when it died or misbehaved, or (None, None, []) after `limit_s`."""
+        answered = conn.poll(limit_s)  # True also when the worker closed the connection (died)
+        try:
+            kind, info, *rest = self._recv(conn) if answered else (None, None)
+        except EOFError:
+            return "gone", None, []
+        return kind, info, rest
+
+    def _frame_done(self, replace_reason: str | None) -> bool:
+        """The worker finished a frame; it is replaced if it asked to be (its memory stayed high). Whether it stays."""
+        self._busy = False
+        if replace_reason is None:
+            return True
+        log.warning("replacing the sandbox worker: %s", replace_reason)
+        self._lost(f"replaced after a frame: {replace_reason}")
+        return False
+
     def run_ahead(self, frame: Frame, jobs: Sequence[tuple[str, EOIQuery]]) -> bool:
         """Send a frame's jobs now, while the caller works on; `run_frame` with the same frame and jobs reads
         their results, `discard` undoes them (the worker saves its tools' state first). False, and nothing
@@ -326,21 +345,17 @@ class WorkerProcess:
         self.frames_discarded += 1
         if ahead.conn is not self._conn:
             return  # that worker is gone, and its state with it
-        conn, limit = ahead.conn, self._run_limit_s
+        limit = self._run_limit_s
         while True:
-            answered = conn.poll(limit)
-            try:
-                kind, info, *_ = self._recv(conn) if answered else (None, None)
-            except EOFError:
+            kind, info, _ = self._answer(ahead.conn, limit)
+            if kind == "gone":
                 self._lost(f"died during a frame run ahead: {self._exit_reason()}")
                 return
             if kind is None:
                 self._lost(f"a program run ahead did not return within {limit:g} s")
                 return
             if kind == "done":
-                self._busy = False
-                if info is not None:
-                    self._lost(f"replaced after a frame: {info}")
+                if not self._frame_done(info):
                     return
                 break
         self._holds_frame = False  # the worker's copy of its last frame may share the buffer the next one overwrote
@@ -379,20 +394,13 @@ class WorkerProcess:
             limit = self._run_limit_s
             done = False
             while not done:
-                answered = conn.poll(limit)  # True also when the worker closed the connection (died)
-                try:
-                    kind, i, *rest = self._recv(conn) if answered else (None, None)
-                except EOFError:
-                    kind = "gone"
+                kind, i, rest = self._answer(conn, limit)
                 if kind == "result":
                     results[start + i] = rest[0]
                 elif kind == "done":
                     done = True
                     start = len(jobs)
-                    self._busy = False
-                    if i is not None:  # the worker asks to be replaced (its memory stayed high)
-                        log.warning("replacing the sandbox worker: %s", i)
-                        self._lost(f"replaced after a frame: {i}")
+                    self._frame_done(i)
                 else:
                     k = next(j for j in range(start, len(jobs)) if results[j] is None)  # results come in order
                     if kind == "gone":
