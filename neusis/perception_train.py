@@ -288,10 +288,14 @@ def fit_probe(x: np.ndarray, y: np.ndarray, n_classes: int, steps: int, seed: in
     return lin.weight.detach().numpy(), lin.bias.detach().numpy(), acc
 
 
-def train(s: TrainSettings, out: Path, log: TextIO | None = None) -> dict[str, Any]:
-    """The whole recipe: data, network, probes; writes the weights and `<out>.log.json`. Returns the log."""
+def train(s: TrainSettings, out: Path, log: TextIO | None = None,
+          backbone: tuple[CarNet, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """The whole recipe: data, network, probes; writes the weights and `<out>.log.json`. Returns the log.
+    `backbone`: `s.backbone` as `load_backbone` read it, if the caller has (else it is read here)."""
     t0 = time.perf_counter()
-    start, base = load_backbone(Path(s.backbone), s.mask_head) if s.backbone is not None else (None, None)
+    if backbone is None and s.backbone is not None:
+        backbone = load_backbone(Path(s.backbone), s.mask_head)
+    start, base = backbone if backbone is not None else (None, None)
     data = render_dataset(s, log)
     t_data = time.perf_counter() - t0
     model, history = train_network(data, s, log, start)
@@ -386,13 +390,14 @@ def cmd_train(args: argparse.Namespace) -> int:
     if s.backbone is not None and out.resolve() == Path(s.backbone).resolve():
         print(f"neusis: error: --out {out} would replace the backbone it trains on", file=sys.stderr)
         return 2
+    backbone = None
     if s.backbone is not None:
         try:  # before the minutes of rendering training data
-            load_backbone(Path(s.backbone), s.mask_head)
+            backbone = load_backbone(Path(s.backbone), s.mask_head)
         except (WeightsError, ValueError) as exc:
             print(f"neusis: error: --backbone: {exc}", file=sys.stderr)
             return 2
-    record = train(s, out, log=sys.stderr)
+    record = train(s, out, log=sys.stderr, backbone=backbone)
     m = record["meta"]
     print(f"{out}: {m['frames']} frames, {m['car_views']} car views; data {m['data_s']} s, network "
           f"{m['network_s']} s, total {m['total_s']} s; probe held-out accuracy colour "
