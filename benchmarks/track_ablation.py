@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/track_ablation.py 'DIR/*.pkl' [--radius 3] [--out FILE]
     .venv/bin/python benchmarks/track_ablation.py DIR --record CONFIG [--frames 300] [--out FILE]
+    .venv/bin/python benchmarks/track_ablation.py 'DIR/*.pkl' --position-noise 0,1,2,3 [--track-gate 21.1] [--out FILE]
 
 With --record, DIR is a folder: the 12 flights of `benchmarks/calibration.py` are recorded into it through
 CONFIG's GRiD (a preset or a file, e.g. `default-bbox`: CarNet with bbox-centre projection, where 3D
@@ -12,6 +13,14 @@ through the default Bayesian world model twice: as recorded, and with every obse
 removed (association by the 3D gate alone). For each: the world objects with at least 2 observations
 per true car they lie within --radius m of (fragmentation of the model's objects), all objects, and the
 correct offline and online reports. Same observations, same points: only the track ids differ.
+
+With --position-noise S1,S2,..., each stream is replayed at each level: every observation's ground
+position is moved by independent Gaussian noise of that sd (m, per axis; its depth samples move with it)
+and its covariance grows by the same variance, so the model knows how noisy the positions are. This
+finds how bad 3D positions must be before the track ids change what the model concludes; the same
+noise (seeded per stream and level) is used with and without track ids. Each --track-gate CHI2 adds a
+replay with track ids whose same-track association uses that looser gate (the tracker's id as evidence
+that the observation is its object's, beyond the nearest-object gate).
 """
 
 from __future__ import annotations
@@ -21,8 +30,11 @@ import dataclasses
 import glob
 import math
 import sys
+import zlib
 from collections import Counter
 from pathlib import Path
+
+import numpy as np
 
 from calibration import FLIGHTS
 from mission.scoring import score_reports
@@ -40,10 +52,29 @@ def without_track_ids(stream: Stream) -> Stream:
     return dataclasses.replace(stream, frames=frames)
 
 
-def figures(stream: Stream, radius_m: float) -> Counter[str]:
-    """Objects per true car, objects, correct offline and online reports of one replay."""
+def with_position_noise(stream: Stream, sd_m: float, seed: int) -> Stream:
+    """The same stream with every observation's ground position moved by N(0, sd_m^2) per axis, its depth
+    samples moved with it and its covariance grown by sd_m^2 (independent per observation)."""
+    if sd_m <= 0:
+        return stream
+    rng = np.random.default_rng(seed)
+    var = np.diag([sd_m ** 2, sd_m ** 2, 0.0])
+
+    def moved(o):  # type: ignore[no-untyped-def]
+        d = np.array([*rng.normal(0.0, sd_m, 2), 0.0])
+        p = o.point
+        samples = None if p.samples is None else (p.samples + d.astype(np.float32))
+        return dataclasses.replace(o, point=dataclasses.replace(p, xyz=p.xyz + d, cov=p.cov + var, samples=samples))
+
+    frames = [dataclasses.replace(fo, observations=tuple(moved(o) for o in fo.observations)) for fo in stream.frames]
+    return dataclasses.replace(stream, frames=frames)
+
+
+def figures(stream: Stream, radius_m: float, config: WorldModelConfig | None = None) -> Counter[str]:
+    """Objects per true car, objects, correct offline and online reports of one replay (default world model
+    unless `config`)."""
     world = resolve_world(stream.scenario)
-    wm, online, offline = replay(stream, WorldModelConfig())
+    wm, online, offline = replay(stream, config or WorldModelConfig())
     per_car: Counter[int] = Counter()
     for o in wm.objects.values():
         if o.n < 2:
@@ -76,30 +107,51 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--record", metavar="CONFIG", help="record the calibration flights through this configuration "
                                                        "into the folder STREAMS first (those missing)")
     ap.add_argument("--frames", type=int, default=300, help="with --record: frames per flight (default 300)")
+    ap.add_argument("--position-noise", default="0", metavar="S1,S2,...",
+                    help="replay at each of these ground-position noise levels (sd in m; default 0: as recorded)")
+    ap.add_argument("--track-gate", type=float, action="append", default=[], metavar="CHI2",
+                    help="also replay with track ids and this gate for an observation whose track id already has an "
+                         "object (WorldModelConfig.track_gate_chi2, d^2 with 3 dof; repeatable)")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
+    try:
+        levels = [float(v) for v in args.position_noise.split(",")]
+    except ValueError:
+        ap.error(f"--position-noise: comma-separated numbers of metres, got {args.position_noise!r}")
+    if any(not (math.isfinite(v) and v >= 0) for v in levels):
+        ap.error(f"--position-noise: each level must be a finite number >= 0, got {args.position_noise!r}")
+    if any(not (math.isfinite(g) and g > 0) for g in args.track_gate):
+        ap.error(f"--track-gate: each gate must be a finite number > 0, got {args.track_gate}")
     if args.record:
         record_flights(Path(args.streams), args.record, args.frames)
         args.streams = str(Path(args.streams) / f"{load_config(args.record).name}-*-{args.frames}f.pkl")
     paths = sorted(glob.glob(args.streams))
     if not paths:
         raise SystemExit(f"track_ablation: no files match {args.streams!r}")
-    rows, pooled = [], {"track ids": Counter(), "no track ids": Counter()}
+    rows: list[tuple[str, str, Counter[str]]] = []
+    pooled: dict[str, Counter[str]] = {}
     for p in paths:
-        s = Stream.load(Path(p))
-        for name, stream in (("track ids", s), ("no track ids", without_track_ids(s))):
-            f = figures(stream, args.radius)
-            pooled[name] += f
-            rows.append((Path(p).name, name, f))
+        recorded = Stream.load(Path(p))
+        for sd in levels:
+            s = with_position_noise(recorded, sd, zlib.crc32(f"{Path(p).name}/{sd}".encode()))
+            variants = [("track ids", s, None), ("no track ids", without_track_ids(s), None),
+                        *((f"track ids, track gate {g:g}", s, WorldModelConfig(track_gate_chi2=g))
+                          for g in args.track_gate)]
+            for name, stream, config in variants:
+                variant = name if len(levels) == 1 and sd == 0 else f"{name}, noise {sd:g} m"
+                f = figures(stream, args.radius, config)
+                pooled[variant] = pooled.get(variant, Counter()) + f
+                rows.append((Path(p).name, variant, f))
 
     def line(label: str, variant: str, f: Counter[str]) -> str:
         frag = f["car_objects"] / f["cars"] if f["cars"] else float("nan")
+        f1 = 2 * f["offline_correct"] / (f["offline_reports"] + f["eois"]) if f["eois"] else float("nan")
         return (f"| {label} | {variant} | {frag:.3f} ({f['car_objects']}/{f['cars']}) | {f['objects']} | "
-                f"{f['offline_correct']}/{f['offline_reports']} | {f['online_found']}/{f['eois']} | "
+                f"{f['offline_correct']}/{f['offline_reports']} | {100 * f1:.1f} | {f['online_found']}/{f['eois']} | "
                 f"{f['online_correct']}/{f['online_reports']} |")
 
-    head = ["| stream | variant | objects per true car | objects | offline correct/reports | EOIs found online "
-            "| online correct/reports |", "|---|---|---|---|---|---|---|"]
+    head = ["| stream | variant | objects per true car | objects | offline correct/reports | offline F1 (pooled) "
+            "| EOIs found online | online correct/reports |", "|---|---|---|---|---|---|---|---|"]
     text = "\n".join([f"{len(paths)} streams ({args.streams}), objects with >= 2 observations within "
                       f"{args.radius:g} m of a true car:", "", *head,
                       *(line("all", n, f) for n, f in pooled.items()), "", *head,

@@ -122,6 +122,19 @@ def test_two_cars_side_by_side_stay_two_objects_even_with_a_reused_track_id() ->
     assert blue.n == 6
 
 
+@pytest.mark.parametrize("track_gate, objects", [(None, 2), (30.0, 1)])
+def test_a_looser_track_gate_joins_a_far_observation_of_the_same_track_only(track_gate: float | None,
+                                                                           objects: int) -> None:
+    wm = WorldModel(scenario().mission, knowledge(), WorldModelConfig(track_gate_chi2=track_gate))
+    for k in range(1, 4):
+        wm.update(frame(k, obs(k, point(20, 20, sd=0.5), RED, SUV, track=3)))
+    far = point(22.5, 20, sd=0.5)  # d^2 about 18 from the object: outside the 99 % gate (11.3), inside 30
+    wm.update(frame(4, obs(4, far, RED, SUV, track=3)))
+    assert len(wm.objects) == objects
+    wm.update(frame(5, obs(5, point(20, 17.5, sd=0.5), RED, SUV)))  # as far, no track id: never the track gate
+    assert len(wm.objects) == objects + 1
+
+
 # --------------------------------------------------------------------------------------- attributes
 
 def test_ten_weak_orange_votes_and_one_strong_red_vote_combine_by_bayes() -> None:

@@ -58,6 +58,9 @@ class WorldModelConfig(BaseModel):
                                "stayed at or above report_threshold for this long (simulated s; 0: once reported)")
     moved_m: float = Field(2.0, gt=0, description="a reported object that moved this far is reported again")
     gate_chi2: float = Field(GATE_CHI2_3D_99, gt=0, description="Mahalanobis gate (d^2, 3 dof)")
+    track_gate_chi2: float | None = Field(None, gt=0, description="gate (d^2, 3 dof) for an observation whose track id "
+                                          "already belongs to an object, tried before the nearest object in "
+                                          "gate_chi2; None: gate_chi2")
     naive_gate_m: float = Field(3.0, gt=0, description="association radius of the naive mode")
     process_noise: float = Field(0.01, ge=0, description="random-walk noise of a car's position (m^2/s)")
     colour_accuracy: float = Field(0.9, gt=0, lt=1)
@@ -243,13 +246,15 @@ class WorldModel:
             obj.track_ids.add(obs.track_id)
             self._by_track[obs.track_id] = obj.id
 
-    def _gate(self, obj: WorldObject, z: np.ndarray, R: np.ndarray, t: float) -> float | None:
-        """Distance measure of a measurement from an object, None when outside the gate."""
+    def _gate(self, obj: WorldObject, z: np.ndarray, R: np.ndarray, t: float,
+              chi2: float | None = None) -> float | None:
+        """Distance measure of a measurement from an object, None when outside the gate (`chi2`, bayesian mode;
+        default gate_chi2)."""
         if self.config.mode == "bayesian":
             assert obj.filter is not None
             obj.filter.predict(t)
             d2 = obj.filter.mahalanobis2(z, R)
-            return d2 if d2 <= self.config.gate_chi2 else None
+            return d2 if d2 <= (self.config.gate_chi2 if chi2 is None else chi2) else None
         d = float(np.linalg.norm(obj.position[:2] - z[:2]))
         return d if d <= self.config.naive_gate_m else None
 
@@ -257,7 +262,8 @@ class WorldModel:
                    positions: np.ndarray) -> WorldObject | None:
         if obs.track_id is not None and obs.track_id in self._by_track:
             obj = self.objects.get(self._by_track[obs.track_id])
-            if obj is not None and obj.id not in used and self._gate(obj, z, R, obs.t) is not None:
+            if obj is not None and obj.id not in used \
+                    and self._gate(obj, z, R, obs.t, self.config.track_gate_chi2) is not None:
                 return obj
         best, best_d = None, math.inf
         near = ids[np.linalg.norm(positions - z[:2], axis=1) <= 25.0] if len(ids) else ids  # cheap pre-filter
