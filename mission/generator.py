@@ -11,6 +11,7 @@ from shapely.geometry import Point, Polygon
 from shapely.strtree import STRtree
 
 from .checks import check_scenario
+from .compound import CompoundDescription, compound_description
 from .geometry import OrientedBox, world_bounds
 from .layout import CAR_DIMENSIONS, CarSpec, Layout, ParkingSlot, generate_layout
 from .schema import AOI, EOI, KOZ, Car, Mission, Scenario, Start, TimeOfDay, Weather, World
@@ -42,6 +43,7 @@ class GeneratorRequest:
     n_aois: int | None = None
     n_kozs: int | None = None
     size_m: float = 500.0
+    compound: bool = False  # descriptions with disjunction, negation and synonyms (`mission.compound`)
 
     def __post_init__(self) -> None:
         if not 0 <= self.seed < 2**32:
@@ -183,6 +185,31 @@ def _priors(rng: np.random.Generator, n_aois: int) -> dict[int, float]:
     return {i: round(float(s) / 20, 2) for i, s in zip(chosen, steps)}
 
 
+def _compounds(rng: np.random.Generator, picks: list[tuple[str, str]],
+               taken: set[tuple[str, str]]) -> list[CompoundDescription] | None:
+    """A compound description per picked (type, colour), no two matching a common pair and none matching a
+    car already in the AOIs; None when some pick has none."""
+    used: set[tuple[str, str]] = set(picks)
+    out: list[CompoundDescription] = []
+    for pick in picks:
+        allowed = frozenset((t, c) for t in CAR_TYPES for c in CAR_COLORS
+                            if (t, c) not in taken and ((t, c) == pick or (t, c) not in used))
+        d = compound_description(rng, pick[0], pick[1], allowed)
+        if d is None:
+            return None
+        used |= d.pairs
+        out.append(d)
+    return out
+
+
+def _place_in_prior(rng: np.random.Generator, placer: _Placer, aois: list[Polygon], prior: dict[int, float],
+                    pair: tuple[str, str]) -> bool:
+    """Park a car of `pair` in one of the AOIs an EOI's prior names."""
+    keys = list(prior)
+    where = aois[keys[int(rng.integers(len(keys)))]]
+    return placer.place(pair[0], pair[1], inside=where, outside=None) is not None
+
+
 def generate_scenario(request: GeneratorRequest) -> Scenario:
     """A valid scenario for the request; the same request gives the same scenario, bit for bit."""
     rng = np.random.default_rng([request.seed, 0x5CE7])
@@ -216,7 +243,10 @@ def _attempt(rng: np.random.Generator, req: GeneratorRequest, layout: Layout, n_
     if len(combos) < n_eois:
         return None
     picks = [combos[int(i)] for i in rng.choice(len(combos), size=n_eois, replace=False)]
-    eoi_combos = set(picks)
+    compounds = _compounds(rng, picks, taken) if req.compound else None
+    if req.compound and compounds is None:
+        return None
+    eoi_combos = set(picks) if compounds is None else set().union(*(d.pairs for d in compounds))
     placer = _Placer(rng, layout)
     priors = [_priors(rng, n_aois) for _ in range(n_eois)]
     truth_cars: list[CarSpec] = []
@@ -227,12 +257,16 @@ def _attempt(rng: np.random.Generator, req: GeneratorRequest, layout: Layout, n_
         if car is None:
             return None
         truth_cars.append(car)
-    for (car_type, color), prior in zip(picks, priors):
+    for k, ((car_type, color), prior) in enumerate(zip(picks, priors)):
         for _ in range(int(rng.integers(1, 3))):  # same type and colour, outside every AOI
             if placer.place(car_type, color, inside=None, outside=all_aois.buffer(3.0)) is None:
                 return None
         near = [(t, color) for t in CAR_TYPES if t != car_type]
         near += [(car_type, c) for c in NEIGHBOUR_COLORS[color]]
+        if compounds is not None:  # what a wrong reading of the description picks comes first
+            misread = [m for m in compounds[k].misreadings if m not in eoi_combos]
+            if misread and not _place_in_prior(rng, placer, aois, prior, misread[int(rng.integers(len(misread)))]):
+                return None
         near = [n for n in near if n not in eoi_combos]
         for i in rng.permutation(len(near))[: int(rng.integers(1, 4))]:
             keys = list(prior)
@@ -244,7 +278,9 @@ def _attempt(rng: np.random.Generator, req: GeneratorRequest, layout: Layout, n_
     names = {placer.placed[int(k)].id: f"x{n + 1:02d}" for n, k in enumerate(order)}
     cars = sorted((Car(id=names[c.id], type=c.type, color=c.color, x=c.x, y=c.y, yaw=c.yaw)  # type: ignore[arg-type]
                    for c in placer.placed), key=lambda c: c.id)
-    eois = [EOI(id=f"eoi{i + 1}", description=describe(color, t, _type_word(rng, t))) for i, (t, color) in enumerate(picks)]
+    texts = ([describe(color, t, _type_word(rng, t)) for t, color in picks] if compounds is None
+             else [d.text for d in compounds])
+    eois = [EOI(id=f"eoi{i + 1}", description=text) for i, text in enumerate(texts)]
     aoi_models = [AOI(id=f"aoi{i + 1}", polygon=[(x, y) for x, y in p.exterior.coords[:-1]],
                       priors={f"eoi{e + 1}": priors[e][i] for e in range(n_eois) if i in priors[e]})
                   for i, p in enumerate(aois)]

@@ -19,6 +19,7 @@ from mission import (GenerationError, GeneratorRequest, ScenarioError, generate_
                      resolve_world, save_scenario)
 
 from .arguments import SIGNAL_EXIT_BASE, TIMES_OF_DAY, WEATHERS
+from .suites import SuiteError
 
 EXIT_BAD_INPUT = 2
 
@@ -40,6 +41,10 @@ def _add_generate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--aois", type=int, default=None, help="number of AOIs, 2-6 (default: drawn from the seed)")
     p.add_argument("--kozs", type=int, default=None, help="number of KOZs, 0-4 (default: drawn from the seed)")
     p.add_argument("--size", type=float, default=500.0, help="world size in metres (default 500)")
+    p.add_argument("--compound", action="store_true",
+                   help="compound descriptions: disjunction ('a blue or green sedan'), negation ('a red car that is "
+                        "not an SUV', 'a light sedan that is not white') and synonyms ('a crimson saloon'), with "
+                        "a distractor that a wrong reading would pick in the AOIs")
     p.add_argument("-o", "--output", required=True, help="scenario JSON file to write")
     p.set_defaults(func=_cmd_generate)
 
@@ -47,7 +52,8 @@ def _add_generate(sub: argparse._SubParsersAction) -> None:
 def _cmd_generate(args: argparse.Namespace) -> int:
     try:
         request = GeneratorRequest(seed=args.seed, weather=args.weather, time_of_day=args.time_of_day,
-                                   n_eois=args.eois, n_aois=args.aois, n_kozs=args.kozs, size_m=args.size)
+                                   n_eois=args.eois, n_aois=args.aois, n_kozs=args.kozs, size_m=args.size,
+                                   compound=args.compound)
     except ValueError as exc:
         raise CLIError(f"--{exc}") from None
     t0 = time.perf_counter()
@@ -216,6 +222,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_reason_parsers(sub)
     add_worldmodel_parser(sub)
     add_explain_parser(sub)
+    from .suites_cli import add_suite_parser
+
+    add_suite_parser(sub)
     return parser
 
 
@@ -227,7 +236,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         code = func(args)
-    except (ScenarioError, CLIError, GenerationError) as exc:
+    except (ScenarioError, CLIError, GenerationError, SuiteError) as exc:
         print(f"neusis: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as exc:  # an unwritable output path, a directory given as a file, ...

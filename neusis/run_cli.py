@@ -22,6 +22,7 @@ from .bench_stats import bound_table, kth, mean_ci, paired_table
 from .provenance import collect
 from .reason_cli import add_llm_options, llm_settings
 from .run_config import PRESETS, ConfigError, RunConfig, load_config
+from .suites import Suite, SuiteError, get_suite, write_suite
 
 
 def scenario_from_args(args: argparse.Namespace) -> Any:
@@ -97,6 +98,9 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:
                                    "interrupted bench resumes. Writes results.csv and results.md.")
     src = b.add_mutually_exclusive_group(required=True)
     src.add_argument("--scenarios", help="a folder of scenario files")
+    src.add_argument("--suite", help="a named suite of neusis/suites.toml (standard, clear, adverse, compound, smoke; "
+                                     "`neusis suite list`): its scenarios are written to OUT/scenarios and checked "
+                                     "against the suite's digests")
     src.add_argument("--seeds", type=parse_seeds, help="evaluation seeds, A..B or a,b,c")
     b.add_argument("--weather", default="clear", help="comma list of weathers, crossed with --seeds (default clear)")
     b.add_argument("--configs", default="baseline,neusis", help="comma list of presets or files")
@@ -265,7 +269,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(f"neusis: error: {exc}", file=sys.stderr)
         return 2
     jobs: list[tuple[str, str, list[str]]] = []  # (scenario label, config, source args)
-    if args.scenarios:
+    suite = None
+    if args.suite:
+        try:
+            suite = get_suite(args.suite)
+            files = write_suite(suite, Path(args.out) / "scenarios")
+        except SuiteError as exc:
+            print(f"neusis: error: {exc}", file=sys.stderr)
+            return 2
+        sources = [(f.stem, ["--scenario", str(f.resolve())]) for f in files]
+    elif args.scenarios:
         files = sorted(Path(args.scenarios).glob("*.json"))
         if not files:
             print(f"neusis: error: no scenario files in {args.scenarios}", file=sys.stderr)
@@ -313,12 +326,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pool.shutdown(wait=True, cancel_futures=True)  # running children got the signal too and end cleanly
         results = [f.result() for f in futures if f.done() and not f.cancelled() and f.exception() is None]
-        write_bench(results, configs, out)
+        write_bench(results, configs, out, suite)
         print(f"bench: interrupted after {len(results)} of {len(jobs)} runs; rerun the same command to resume",
               file=sys.stderr)
         return 130
     pool.shutdown()
-    write_bench(results, configs, out)
+    write_bench(results, configs, out, suite)
     print((out / "results.md").read_text())
     print(f"bench: {len(results)} runs in {time.perf_counter() - t0:.0f} s; {out / 'results.csv'}, {out / 'results.md'}")
     return 0
@@ -329,9 +342,9 @@ def _scored(run: dict[str, Any]) -> bool:
     return run.get("status") in COMPLETE and run.get("scored", True)
 
 
-def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path) -> None:
-    """results.csv (one row per run) and results.md (its provenance: date, machine, code, command; then the
-    mean and 95 % interval per configuration)."""
+def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path, suite: Suite | None = None) -> None:
+    """results.csv (one row per run) and results.md (its provenance: date, machine, code, command, suite; then
+    the mean and 95 % interval per configuration)."""
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["config", "scenario", "status", *[name for name, _ in COLUMNS]])
@@ -340,7 +353,9 @@ def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path
         w.writerow([r["config_name"], r["scenario"], r.get("status"),
                     *[(f"{f(r):.3f}" if ok and f(r) is not None else "") for _, f in COLUMNS]])
     atomic_write_text(out / "results.csv", buf.getvalue())
-    lines = ["# neusis bench", "", collect().markdown(),
+    about = [f"Suite `{suite.name}` version {suite.version} ({len(suite.entries)} scenarios: {suite.description}).",
+             ""] if suite is not None else []
+    lines = ["# neusis bench", "", collect().markdown(), *about,
              "| config | runs | " + " | ".join(name for name, _ in COLUMNS) + " |",
              "|---|---|" + "---|" * len(COLUMNS)]
     for c in configs:

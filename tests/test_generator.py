@@ -11,6 +11,8 @@ from shapely.geometry import LineString, Point, Polygon
 
 from mission import (GeneratorRequest, generate_scenario, named_attributes, resolve_world, scenario_json,
                      scenario_problems)
+from mission.compound import compound_forms
+from mission.descriptions import parse_description
 from mission.vocabulary import NEIGHBOUR_COLORS
 
 SEEDS = [50000, 50001, 50002, 50003, 50004, 50005, 50006, 50007]
@@ -126,3 +128,43 @@ def test_different_seeds_different_worlds():
     b = generate_scenario(GeneratorRequest(seed=50001))
     assert scenario_json(a) != scenario_json(b)
     assert resolve_world(a).layout.houses != resolve_world(b).layout.houses
+
+
+@pytest.fixture(scope="module", params=[50000, 50001, 50007])
+def compound(request):
+    scenario = generate_scenario(GeneratorRequest(seed=request.param, compound=True))
+    return scenario, resolve_world(scenario)
+
+
+def test_compound_descriptions_match_the_truth_alone_and_a_wrong_reading_has_its_trap(compound):
+    scenario, world = compound
+    union = shapely.union_all(_aois(scenario))
+    explicit = {c.id for c in scenario.world.cars}
+    inside = [c for c in world.cars if c.footprint().intersects(union)]
+    formulas = [parse_description(e.description) for e in scenario.mission.eois]
+    for e, d in zip(scenario.mission.eois, formulas):
+        assert [c.id for c in inside if d.holds(c.color, c.type)] == [scenario.truth[e.id]], e.description
+        truth = world.car(scenario.truth[e.id])
+        forms = [f for f in compound_forms(truth.type, truth.color) if f[1] == e.description]
+        assert forms, f"{e.description!r} is not a compound form of a {truth.color} {truth.type}"
+        _, _, misread = forms[0]
+        traps = [m for m in misread if not any(f.holds(m[1], m[0]) for f in formulas)]
+        if traps:  # a car the wrong reading would pick is parked in the AOIs
+            assert any((c.type, c.color) in traps for c in inside if c.id in explicit), e.description
+    assert scenario_problems(scenario) == []
+
+
+def test_compound_scenarios_use_every_kind_of_description():
+    texts = [e.description for seed in range(50000, 50012)
+             for e in generate_scenario(GeneratorRequest(seed=seed, compound=True)).mission.eois]
+    assert any(" or " in t for t in texts), "disjunction"
+    assert any("that is not" in t for t in texts), "negation"
+    assert any(w in t.split() for t in texts for w in ("saloon", "crimson", "scarlet", "navy", "grey", "gray",
+                                                       "crossover", "4x4")), "synonyms"
+    assert all(parse_description(t).formula_text for t in texts)
+
+
+def test_compound_is_off_by_default_and_changes_only_the_descriptions_path():
+    plain = generate_scenario(GeneratorRequest(seed=50003))
+    assert all(named_attributes(e.description).colors and " or " not in e.description
+               and "not" not in e.description for e in plain.mission.eois)
