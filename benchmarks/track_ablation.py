@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/track_ablation.py 'DIR/*.pkl' [--radius 3] [--out FILE]
     .venv/bin/python benchmarks/track_ablation.py DIR --record CONFIG [--frames 300] [--out FILE]
-    .venv/bin/python benchmarks/track_ablation.py 'DIR/*.pkl' --position-noise 0,1,2,3 [--track-gate 21.1] [--out FILE]
+    .venv/bin/python benchmarks/track_ablation.py 'DIR/*.pkl' --position-noise 0,1,2,3 [--track-gate 21.1] [--unmodelled] [--out FILE]
 
 With --record, DIR is a folder: the 12 flights of `benchmarks/calibration.py` are recorded into it through
 CONFIG's GRiD (a preset or a file, e.g. `default-bbox`: CarNet with bbox-centre projection, where 3D
@@ -18,7 +18,8 @@ With --position-noise S1,S2,..., each stream is replayed at each level: every ob
 position is moved by independent Gaussian noise of that sd (m, per axis; its depth samples move with it)
 and its covariance grows by the same variance, so the model knows how noisy the positions are. This
 finds how bad 3D positions must be before the track ids change what the model concludes; the same
-noise (seeded per stream and level) is used with and without track ids. Each --track-gate CHI2 adds a
+noise (seeded per stream and level) is used with and without track ids. With --unmodelled the covariances
+stay as recorded, so the model believes its positions better than they are. Each --track-gate CHI2 adds a
 replay with track ids whose same-track association uses that looser gate (the tracker's id as evidence
 that the observation is its object's, beyond the nearest-object gate).
 """
@@ -52,13 +53,13 @@ def without_track_ids(stream: Stream) -> Stream:
     return dataclasses.replace(stream, frames=frames)
 
 
-def with_position_noise(stream: Stream, sd_m: float, seed: int) -> Stream:
+def with_position_noise(stream: Stream, sd_m: float, seed: int, modelled: bool = True) -> Stream:
     """The same stream with every observation's ground position moved by N(0, sd_m^2) per axis, its depth
-    samples moved with it and its covariance grown by sd_m^2 (independent per observation)."""
+    samples moved with it and (when `modelled`) its covariance grown by sd_m^2 (independent per observation)."""
     if sd_m <= 0:
         return stream
     rng = np.random.default_rng(seed)
-    var = np.diag([sd_m ** 2, sd_m ** 2, 0.0])
+    var = np.diag([sd_m ** 2, sd_m ** 2, 0.0]) if modelled else np.zeros((3, 3))
 
     def moved(o):  # type: ignore[no-untyped-def]
         d = np.array([*rng.normal(0.0, sd_m, 2), 0.0])
@@ -112,6 +113,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--track-gate", type=float, action="append", default=[], metavar="CHI2",
                     help="also replay with track ids and this gate for an observation whose track id already has an "
                          "object (WorldModelConfig.track_gate_chi2, d^2 with 3 dof; repeatable)")
+    ap.add_argument("--unmodelled", action="store_true",
+                    help="leave each observation's covariance as recorded: the noise is an error the model does not "
+                         "know about (as a mask that leaks onto the ground, or a pose error)")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
     try:
@@ -133,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     for p in paths:
         recorded = Stream.load(Path(p))
         for sd in levels:
-            s = with_position_noise(recorded, sd, zlib.crc32(f"{Path(p).name}/{sd}".encode()))
+            s = with_position_noise(recorded, sd, zlib.crc32(f"{Path(p).name}/{sd}".encode()), not args.unmodelled)
             variants = [("track ids", s, None), ("no track ids", without_track_ids(s), None),
                         *((f"track ids, track gate {g:g}", s, WorldModelConfig(track_gate_chi2=g))
                           for g in args.track_gate)]
