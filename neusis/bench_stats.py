@@ -32,7 +32,8 @@ def mean_ci(values: Sequence[float | None]) -> tuple[float, float, int]:
     return m, h, len(v)
 
 
-def _fmt(m: float, h: float, n: int, signed: bool = False) -> str:
+def fmt_mean(m: float, h: float, n: int, signed: bool = False) -> str:
+    """'m ± h' with one decimal (signed: '+m ± h'); '-' when there are no values."""
     if n == 0:
         return "-"
     body = f"{m:+.1f}" if signed else f"{m:.1f}"
@@ -68,11 +69,31 @@ def bound_table(runs: Sequence[Run], configs: Sequence[str]) -> list[str]:
     return lines
 
 
-PAIRED: tuple[tuple[str, Callable[[Run], float | None]], ...] = (
-    ("success", lambda r: 100 * r["success_rate"]),
-    ("F1 offline", lambda r: 100 * r["offline"]["f1"]),
-    ("search 1", kth("search_time_s", 0)),
-)
+def _percent(kind: str, key: str) -> Callable[[Run], float | None]:
+    """100 x a run's `kind` (online/offline) figure `key`; None where the run's metrics lack it."""
+    def get(r: Run) -> float | None:
+        v = r[kind].get(key)
+        return None if v is None else 100 * v
+    return get
+
+
+#: Every per-run figure a bench table can show, by column name (percentages, seconds, counts).
+METRICS: dict[str, Callable[[Run], float | None]] = {
+    "F1 offline": _percent("offline", "f1"), "F1 online": _percent("online", "f1"),
+    "success": lambda r: 100 * r["success_rate"],
+    **{f"search {i + 1}": kth("search_time_s", i) for i in range(4)},
+    "precision offline": _percent("offline", "precision"), "precision online": _percent("online", "precision"),
+    "recall offline": _percent("offline", "recall"), "recall online": _percent("online", "recall"),
+    "KOZ violations": lambda r: r["koz_violations"], "wall s": lambda r: r["wall_s"],
+}
+
+
+def columns(*names: str) -> tuple[tuple[str, Callable[[Run], float | None]], ...]:
+    """(name, figure) pairs of METRICS, in this order."""
+    return tuple((n, METRICS[n]) for n in names)
+
+
+PAIRED = columns("success", "F1 offline", "search 1")
 
 
 def paired_table(runs: Sequence[Run], configs: Sequence[str]) -> list[str]:
@@ -84,17 +105,25 @@ def paired_table(runs: Sequence[Run], configs: Sequence[str]) -> list[str]:
              "search 1 over the scenarios where both found one).", "",
              "| config | minus | scenarios | " + " | ".join(name for name, _ in PAIRED) + " |",
              "|---|---|---|" + "---|" * len(PAIRED)]
-    by = {(r["config_name"], r["scenario"]): r for r in runs}
     for before, after in zip(configs, configs[1:]):
-        common = sorted({s for c, s in by if c == before} & {s for c, s in by if c == after})
-        cells = []
+        cells, common = [], 0
         for _, f in PAIRED:
-            diffs = []
-            for s in common:
-                a, b = f(by[(after, s)]), f(by[(before, s)])
-                if a is not None and b is not None:
-                    diffs.append(a - b)
-            cells.append(_fmt(*mean_ci(diffs), signed=True) + (f" (n={len(diffs)})" if len(diffs) != len(common)
-                                                                 else ""))
-        lines.append(f"| {after} | {before} | {len(common)} | " + " | ".join(cells) + " |")
+            diffs, common = paired_diffs(runs, before, after, f)
+            cells.append(fmt_mean(*mean_ci(diffs), signed=True) + (f" (n={len(diffs)})" if len(diffs) != common
+                                                                     else ""))
+        lines.append(f"| {after} | {before} | {common} | " + " | ".join(cells) + " |")
     return lines
+
+
+def paired_diffs(runs: Sequence[Run], before: str, after: str,
+                 f: Callable[[Run], float | None]) -> tuple[list[float], int]:
+    """Per scenario that both configurations ran, `after`'s figure minus `before`'s (where both have one), and
+    the number of such scenarios."""
+    by = {(r["config_name"], r["scenario"]): r for r in runs}
+    common = sorted({s for c, s in by if c == before} & {s for c, s in by if c == after})
+    diffs = []
+    for s in common:
+        a, b = f(by[(after, s)]), f(by[(before, s)])
+        if a is not None and b is not None:
+            diffs.append(a - b)
+    return diffs, len(common)

@@ -18,11 +18,12 @@ from typing import Any
 from mission import EVALUATION_SEEDS, GeneratorRequest, ScenarioError, atomic_write_text, generate_scenario, load_scenario
 
 from .arguments import TIMES_OF_DAY, WEATHERS, parse_seeds
-from .bench_stats import bound_table, kth, mean_ci, paired_table
+from .bench_stats import METRICS, bound_table, columns, mean_ci, paired_table
 from .provenance import collect
 from .reason_cli import add_llm_options, llm_settings
 from .run_config import PRESETS, ConfigError, RunConfig, load_config
 from .suites import Suite, SuiteError, get_suite, write_suite
+from .tables import TABLES, Table, side_by_side, table
 
 
 def scenario_from_args(args: argparse.Namespace) -> Any:
@@ -98,12 +99,13 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:
                                    "interrupted bench resumes. Writes results.csv and results.md.")
     src = b.add_mutually_exclusive_group(required=True)
     src.add_argument("--scenarios", help="a folder of scenario files")
-    src.add_argument("--suite", help="a named suite of neusis/suites.toml (standard, clear, adverse, compound, smoke; "
-                                     "`neusis suite list`): its scenarios are written to OUT/scenarios and checked "
+    src.add_argument("--suite", help="a named suite of neusis/suites.toml (`neusis suite list`): its scenarios are written to OUT/scenarios and checked "
                                      "against the suite's digests")
     src.add_argument("--seeds", type=parse_seeds, help="evaluation seeds, A..B or a,b,c")
     b.add_argument("--weather", default="clear", help="comma list of weathers, crossed with --seeds (default clear)")
-    b.add_argument("--configs", default="baseline,neusis", help="comma list of presets or files")
+    b.add_argument("--configs", help="comma list of presets or files (default baseline,neusis)")
+    b.add_argument("--table", type=int, choices=sorted(TABLES), help="the rows of one of the paper's tables (1-4) as "
+                   "the configurations; results.md shows them beside the paper's numbers")
     b.add_argument("--out", required=True)
     b.add_argument("--workers", type=int, default=1)
     b.add_argument("--timeout", type=float, default=900.0, help="seconds per run before it is killed")
@@ -199,10 +201,8 @@ def _summary(args: argparse.Namespace, runner: Any, metrics: dict[str, Any], out
 
 # ------------------------------------------------------------------------------------------- bench
 
-COLUMNS = [("F1 offline", lambda m: 100 * m["offline"]["f1"]), ("F1 online", lambda m: 100 * m["online"]["f1"]),
-           ("success", lambda m: 100 * m["success_rate"])] + [
-    (f"search {i + 1}", kth("search_time_s", i)) for i in range(4)] + [
-    ("KOZ violations", lambda m: m["koz_violations"]), ("wall s", lambda m: m["wall_s"])]
+COLUMNS = columns("F1 offline", "F1 online", "success", *(f"search {i + 1}" for i in range(4)), "KOZ violations",
+                  "wall s")
 
 
 #: Statuses of a mission that ran to its end (interrupted, error, crash and timeout runs are not averaged).
@@ -261,8 +261,13 @@ def _one(cmd: list[str], run_dir: Path, timeout: float) -> dict[str, Any]:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.table is not None and args.configs is not None:
+        print("neusis: error: --table gives the configurations (its rows' presets): leave out --configs", file=sys.stderr)
+        return 2
+    paper = table(args.table) if args.table is not None else None
     try:
-        configs = [c.strip() for c in args.configs.split(",") if c.strip()]
+        configs = (paper.presets if paper is not None else
+                   [c.strip() for c in (args.configs or "baseline,neusis").split(",") if c.strip()])
         for c in configs:
             load_config(c)
     except ConfigError as exc:
@@ -326,12 +331,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pool.shutdown(wait=True, cancel_futures=True)  # running children got the signal too and end cleanly
         results = [f.result() for f in futures if f.done() and not f.cancelled() and f.exception() is None]
-        write_bench(results, configs, out, suite)
+        write_bench(results, configs, out, suite, paper)
         print(f"bench: interrupted after {len(results)} of {len(jobs)} runs; rerun the same command to resume",
               file=sys.stderr)
         return 130
     pool.shutdown()
-    write_bench(results, configs, out, suite)
+    write_bench(results, configs, out, suite, paper)
     print((out / "results.md").read_text())
     print(f"bench: {len(results)} runs in {time.perf_counter() - t0:.0f} s; {out / 'results.csv'}, {out / 'results.md'}")
     return 0
@@ -342,16 +347,18 @@ def _scored(run: dict[str, Any]) -> bool:
     return run.get("status") in COMPLETE and run.get("scored", True)
 
 
-def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path, suite: Suite | None = None) -> None:
+def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path, suite: Suite | None = None,
+                paper: Table | None = None) -> None:
     """results.csv (one row per run) and results.md (its provenance: date, machine, code, command, suite; then
-    the mean and 95 % interval per configuration)."""
+    the mean and 95 % interval per configuration; with `paper`, that table beside the paper's numbers)."""
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["config", "scenario", "status", *[name for name, _ in COLUMNS]])
+    every = [*COLUMNS, *((n, f) for n, f in METRICS.items() if n not in dict(COLUMNS))]
+    w.writerow(["config", "scenario", "status", *[name for name, _ in every]])
     for r in results:
         ok = _scored(r)
         w.writerow([r["config_name"], r["scenario"], r.get("status"),
-                    *[(f"{f(r):.3f}" if ok and f(r) is not None else "") for _, f in COLUMNS]])
+                    *[(f"{f(r):.3f}" if ok and f(r) is not None else "") for _, f in every]])
     atomic_write_text(out / "results.csv", buf.getvalue())
     about = [f"Suite `{suite.name}` version {suite.version} ({len(suite.entries)} scenarios: {suite.description}).",
              ""] if suite is not None else []
@@ -372,4 +379,6 @@ def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path
     lines.append("Mean ± 95 % interval (t) over runs; search times over the runs that found that many EOIs (n).")
     done = [r for r in results if _scored(r)]
     lines += ["", *bound_table(done, configs), "", *paired_table(done, configs)]
+    if paper is not None:
+        lines += ["", *side_by_side(paper, done)]
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")

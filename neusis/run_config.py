@@ -194,6 +194,18 @@ PRESETS: dict[str, RunConfig] = {c.name: c for c in (
             "light --backbone`; its own colour/type calibration beside it): half the multiply-adds",
             tools=_neural_options(weights=LIGHTMASK_WEIGHTS)),
     _preset("default-nowm", "CarNet perception, point cloud, tracking, no world model", "none"),
+    _preset("default-nowm-notrack", "CarNet perception, point cloud, no tracking, no world model, SNaC: Table I's "
+            "fifth row and Table II's fourth", "none", tracking=False),
+    _preset("default-nowm-lawnmower", "CarNet perception, point cloud, no tracking, no world model, lawnmower: "
+            "Table I's third row", "none", tracking=False, planner="lawnmower"),
+    _preset("baseline-snac", "the baseline's weak perception, bbox-centre projection, no tracking, no world model, "
+            "with SNaC: Table I's second row and Table II's first", "none", perception="weak",
+            projection="bbox_center", tracking=False),
+    _preset("weak-nowm", "weak perception (classical detector, zero-shot classifiers), point cloud, no tracking, no "
+            "world model, SNaC: Table II's second row", "none", perception="weak", tracking=False),
+    _preset("neural-zeroshot-nowm", "CarNet's detector and masks with the zero-shot colour and type classifiers, "
+            "point cloud, no tracking, no world model, SNaC: Table II's third row", "none", tracking=False,
+            tools=ToolConfig(backends={"classify_object_attributes": "zeroshot", "classify_object_types": "zeroshot"})),
     _preset("default-bbox", "CarNet perception with bbox-centre projection, Bayesian world model",
             projection="bbox_center"),
     _preset("default-notrack", "CarNet perception without tracking, Bayesian world model", tracking=False),

@@ -1,0 +1,97 @@
+"""The paper's tables: each row's preset has the components its label names, and the side-by-side markdown."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from neusis.bench_stats import METRICS
+from neusis.cli import main
+from neusis.run_cli import write_bench
+from neusis.run_config import PRESETS
+from neusis.tables import TABLES, side_by_side, table
+
+
+def test_every_row_names_a_preset_and_gives_a_figure_per_column() -> None:
+    assert sorted(TABLES) == [1, 2, 3, 4]
+    for t in TABLES.values():
+        assert all(c in METRICS for c in t.columns)
+        for r in t.rows:
+            assert r.preset in PRESETS, r.preset
+            assert len(r.paper) == len(t.columns), (t.number, r.label)
+    with pytest.raises(ValueError, match="one of the paper's tables"):
+        table(5)
+
+
+def _parts(preset: str) -> dict[str, object]:
+    c = PRESETS[preset]
+    b = c.tool_config().backends
+    return {"planner": c.planner, "wm": c.worldmodel.mode, "track": b["track"], "projection": b["project_to_3d"],
+            "find": b["find"], "classify": b["classify_object_attributes"], "perception": c.perception}
+
+
+@pytest.mark.parametrize("number", [1, 2, 3, 4])
+def test_each_rows_preset_has_the_components_its_label_names(number: int) -> None:
+    for r in TABLES[number].rows:
+        p, label = _parts(r.preset), r.label
+        if "Fields2Cover" in label:
+            assert p["planner"] == "lawnmower", label
+        if "SNaC" in label or number == 2:
+            assert p["planner"] == "snac", label
+        if "no world model" in label:
+            assert p["wm"] == "none", label
+        elif "world model" in label:
+            assert p["wm"] == "bayesian", label
+        if "YOLO-World" in label or "no SoTA VFMs" in label:
+            assert (p["find"], p["classify"]) == ("classical", "zeroshot"), label
+        if "GRiD" in label or label.startswith("SoTA VFMs"):
+            assert p["find"] == "neural", label
+        if "zero-shot" in label:
+            assert p["classify"] == "zeroshot", label
+        if "linear probing" in label or "GRiD" in label:
+            assert p["classify"] == "neural", label
+        if "no tracking" in label:
+            assert p["track"] == "none", label
+        elif "tracking" in label:
+            assert p["track"] == "ocsort", label
+        if "bbox" in label:
+            assert p["projection"] == "bbox_center", label
+        if "point cloud" in label:
+            assert p["projection"] == "pointcloud", label
+    if number == 3:
+        assert [_parts(r.preset)["wm"] for r in TABLES[3].rows] == ["reasoning", "naive", "bayesian"]
+    if number == 4:
+        assert {_parts(r.preset)["perception"] for r in TABLES[4].rows} == {"oracle"}
+        assert [_parts(r.preset)["planner"] for r in TABLES[4].rows] == [
+            "lawnmower", "belief-greedy", "optimised-lawnmower", "snac"]
+
+
+def _run(config: str, scenario: str, success: float, f1: float) -> dict:
+    return {"config_name": config, "scenario": scenario, "status": "time_limit", "success_rate": success,
+            "offline": {"f1": f1, "precision": f1, "recall": f1}, "online": {"f1": f1, "precision": f1, "recall": f1},
+            "search_time_s": [30.0], "koz_violations": 0, "wall_s": 10.0}
+
+
+def test_side_by_side_shows_ours_beside_the_papers_and_paired_differences(tmp_path: Path) -> None:
+    runs = [_run("reasoning-only", "a", 0.5, 0.5), _run("reasoning-only", "b", 1.0, 1.0),
+            _run("naive", "a", 0.5, 0.5), _run("naive", "b", 1.0, 1.0),
+            _run("neusis", "a", 1.0, 1.0), _run("neusis", "b", 1.0, 1.0)]
+    lines = side_by_side(TABLES[3], runs)
+    text = "\n".join(lines)
+    assert lines[0] == "## Table 3: ablation of the world model's information accumulation"
+    assert "| world reasoning only | `reasoning-only` | 2 | 75.0 ± 317.8 | 48.7 |" in text
+    assert "| + naive accumulation | world reasoning only | 2 | +0.0 ± 0.0 | -0.1 |" in text
+    assert "| + Bayesian filtering (NEUSIS) | + naive accumulation | 2 | +25.0 ± 317.8 | +3.5 |" in text
+    write_bench(runs, TABLES[3].presets, tmp_path, paper=TABLES[3])
+    md = (tmp_path / "results.md").read_text()
+    assert "## Table 3: ablation" in md
+    header = (tmp_path / "results.csv").read_text().splitlines()[0]
+    assert "precision offline" in header and "recall online" in header
+
+
+def test_bench_table_takes_its_rows_and_refuses_configs_beside_it(tmp_path: Path, capsys) -> None:
+    assert main(["bench", "--table", "3", "--configs", "neusis", "--suite", "smoke", "--out", str(tmp_path)]) == 2
+    assert "--table gives the configurations" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["bench", "--table", "7", "--suite", "smoke", "--out", str(tmp_path)])
