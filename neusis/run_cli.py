@@ -99,8 +99,8 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:
                                    "interrupted bench resumes. Writes results.csv and results.md.")
     src = b.add_mutually_exclusive_group(required=True)
     src.add_argument("--scenarios", help="a folder of scenario files")
-    src.add_argument("--suite", help="a named suite of neusis/suites.toml (`neusis suite list`): its scenarios are written to OUT/scenarios and checked "
-                                     "against the suite's digests")
+    src.add_argument("--suite", help="a named suite of neusis/suites.toml (`neusis suite list`): its scenarios are "
+                                     "written to OUT/scenarios and checked against the suite's digests")
     src.add_argument("--seeds", type=parse_seeds, help="evaluation seeds, A..B or a,b,c")
     b.add_argument("--weather", default="clear", help="comma list of weathers, crossed with --seeds (default clear)")
     b.add_argument("--configs", help="comma list of presets or files (default baseline,neusis)")
