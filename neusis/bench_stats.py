@@ -77,6 +77,23 @@ def _percent(kind: str, key: str) -> Callable[[Run], float | None]:
     return get
 
 
+def path_efficiency(r: Run) -> float | None:
+    """Success weighted by the oracle's flight time over ours, as SPL does for paths (percent): the mean over a
+    run's EOIs of bound_k / max(t_k, bound_k) for the k-th EOI found (0 for those not found), where t_k is the
+    time to the k-th EOI and bound_k the oracle bound's (`metrics.json` oracle_search_time_s); None without
+    a bound."""
+    bounds, times, n = r.get("oracle_search_time_s"), r.get("search_time_s") or [], r.get("eois")
+    if not bounds or not n:
+        return None
+    total = 0.0
+    for k in range(n):
+        t = times[k] if k < len(times) else None
+        b = bounds[k] if k < len(bounds) else None
+        if t is not None and b is not None:
+            total += b / max(t, b) if max(t, b) > 0 else 1.0
+    return 100 * total / n
+
+
 #: Every per-run figure a bench table can show, by column name (percentages, seconds, counts).
 METRICS: dict[str, Callable[[Run], float | None]] = {
     "F1 offline": _percent("offline", "f1"), "F1 online": _percent("online", "f1"),
@@ -85,6 +102,9 @@ METRICS: dict[str, Callable[[Run], float | None]] = {
     "precision offline": _percent("offline", "precision"), "precision online": _percent("online", "precision"),
     "recall offline": _percent("offline", "recall"), "recall online": _percent("online", "recall"),
     "KOZ violations": lambda r: r["koz_violations"], "wall s": lambda r: r["wall_s"],
+    "in view": lambda r: None if r.get("in_view") is None else 100 * r["in_view"],
+    "path efficiency": path_efficiency,
+    "wall ms/step": lambda r: 1000 * r["wall_s"] / r["frames"] if r.get("frames") else None,
 }
 
 

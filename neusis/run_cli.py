@@ -23,6 +23,8 @@ from .provenance import collect
 from .reason_cli import add_llm_options, llm_settings
 from .run_config import PRESETS, ConfigError, RunConfig, load_config
 from .suites import Suite, SuiteError, get_suite, write_suite
+from .loss_analysis import loss_table
+from .observers.eoi_trace import read_eois
 from .tables import TABLES, Table, side_by_side, table
 
 
@@ -201,6 +203,7 @@ def _summary(args: argparse.Namespace, runner: Any, metrics: dict[str, Any], out
 
 # ------------------------------------------------------------------------------------------- bench
 
+EXTRA = columns("in view", "path efficiency", "wall ms/step")
 COLUMNS = columns("F1 offline", "F1 online", "success", *(f"search {i + 1}" for i in range(4)), "KOZ violations",
                   "wall s")
 
@@ -314,14 +317,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
         run_dir = out / "runs" / Path(c).stem / label
         m = finished_metrics(run_dir)
         if m is not None:
-            return {**m, "scenario": label, "config_name": c, "resumed": True}
+            return {**m, **(read_eois(run_dir) or {}), "scenario": label, "config_name": c, "resumed": True}
         cmd = [*exe, "run", *src, "--config", c, "--out", str(run_dir), "--quiet"]
         if args.cache_dir:
             cmd += ["--cache-dir", args.cache_dir]
         m = _one(cmd, run_dir, args.timeout)
         print(f"bench: {c} on {label}: {m.get('status')} (success {m.get('success_rate', float('nan')):.2f}, "
               f"{m.get('wall_s', 0):.0f} s)", file=sys.stderr, flush=True)
-        return {**m, "scenario": label, "config_name": c}
+        return {**m, **(read_eois(run_dir) or {}), "scenario": label, "config_name": c}
 
     t0 = time.perf_counter()
     pool = ThreadPoolExecutor(max(1, args.workers))
@@ -347,6 +350,23 @@ def _scored(run: dict[str, Any]) -> bool:
     return run.get("status") in COMPLETE and run.get("scored", True)
 
 
+def _table(results: list[dict[str, Any]], configs: Sequence[str],
+           cols: Sequence[tuple[str, Any]]) -> list[str]:
+    """Markdown: per configuration, its scored runs (and failed ones) and each column's mean ± 95 % interval."""
+    lines = ["| config | runs | " + " | ".join(name for name, _ in cols) + " |", "|---|---|" + "---|" * len(cols)]
+    for c in configs:
+        rows = [r for r in results if r["config_name"] == c]
+        good = [r for r in rows if _scored(r)]
+        cells = []
+        for _, f in cols:
+            m, h, n = mean_ci([f(r) for r in good])
+            count = f" (n={n})" if n != len(good) else ""
+            cells.append("-" if n == 0 else (f"{m:.1f} ± {h:.1f}" if not math.isnan(h) else f"{m:.1f}") + count)
+        failed = len(rows) - len(good)
+        lines.append(f"| {c} | {len(good)}{f' (+{failed} failed)' if failed else ''} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path, suite: Suite | None = None,
                 paper: Table | None = None) -> None:
     """results.csv (one row per run) and results.md (its provenance: date, machine, code, command, suite; then
@@ -362,23 +382,14 @@ def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path
     atomic_write_text(out / "results.csv", buf.getvalue())
     about = [f"Suite `{suite.name}` version {suite.version} ({len(suite.entries)} scenarios: {suite.description}).",
              ""] if suite is not None else []
-    lines = ["# neusis bench", "", collect().markdown(), *about,
-             "| config | runs | " + " | ".join(name for name, _ in COLUMNS) + " |",
-             "|---|---|" + "---|" * len(COLUMNS)]
-    for c in configs:
-        rows = [r for r in results if r["config_name"] == c]
-        good = [r for r in rows if _scored(r)]
-        cells = []
-        for _, f in COLUMNS:
-            m, h, n = mean_ci([f(r) for r in good])
-            count = f" (n={n})" if n != len(good) else ""
-            cells.append("-" if n == 0 else (f"{m:.1f} ± {h:.1f}" if not math.isnan(h) else f"{m:.1f}") + count)
-        failed = len(rows) - len(good)
-        lines.append(f"| {c} | {len(good)}{f' (+{failed} failed)' if failed else ''} | " + " | ".join(cells) + " |")
-    lines.append("")
-    lines.append("Mean ± 95 % interval (t) over runs; search times over the runs that found that many EOIs (n).")
     done = [r for r in results if _scored(r)]
-    lines += ["", *bound_table(done, configs), "", *paired_table(done, configs)]
+    lines = ["# neusis bench", "", collect().markdown(), *about, *_table(results, configs, COLUMNS), "",
+             "Mean ± 95 % interval (t) over runs; search times over the runs that found that many EOIs (n).", "",
+             "Beside the paper's metrics, those of today's aerial-search benchmarks (UAV-ON, FlySearch): the share "
+             "of EOIs whose car was ever in view (an upper bound on success for the perception), path efficiency "
+             "(success weighted by the oracle bound's flight time over ours, as SPL) and wall time per simulated "
+             "step.", "", *_table(results, configs, EXTRA),
+             "", *loss_table(done, configs), "", *bound_table(done, configs), "", *paired_table(done, configs)]
     if paper is not None:
         lines += ["", *side_by_side(paper, done)]
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")

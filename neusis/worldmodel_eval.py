@@ -274,9 +274,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_explain(args: argparse.Namespace) -> int:
-    """`neusis explain PATH`: print why each report in a report file (or run directory) was made."""
+    """`neusis explain PATH`: print why each report in a report file (or run directory) was made, and for a run
+    directory with eois.json the stage at which each EOI was lost (`neusis.loss_analysis`)."""
     path = Path(args.path)
+    stages = None
     if path.is_dir():
+        stages = _eoi_stages(path / "eois.json", args.eoi)
+        if stages is None:
+            return 2
         path = path / "report.json"
     try:
         data = json.loads(path.read_text())
@@ -285,6 +290,9 @@ def cmd_explain(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         print(f"neusis: error: {path}: {exc}", file=sys.stderr)
         return 2
+    if stages:
+        print("== where each EOI stands (loss analysis)")
+        print("\n".join(stages))
     for section in ("online", "withdrawn", "offline"):
         items = data.get(section, [])
         if section == "withdrawn" and not items:
@@ -297,6 +305,32 @@ def cmd_explain(args: argparse.Namespace) -> int:
                          r.get("evidence", {}))
             print(rep.explain())
     return 0
+
+
+def _eoi_stages(path: Path, eoi: str | None) -> list[str] | None:
+    """Lines on each EOI's stage and trace from a run's eois.json ([] when there is none, as for a run without
+    ground truth); None, after printing the error, when `eoi` is not one of the run's EOIs."""
+    try:
+        doc = json.loads(path.read_text())
+        traces = doc["eois"]
+    except (OSError, ValueError, KeyError):
+        return []
+    if eoi is not None and eoi not in {e["eoi"] for e in traces}:
+        print(f"neusis: error: {path}: no EOI {eoi!r} (EOIs: {', '.join(e['eoi'] for e in traces)})", file=sys.stderr)
+        return None
+    out = []
+    for e in traces:
+        if eoi is not None and e["eoi"] != eoi:
+            continue
+        detail = f" ({e['stage_detail']})" if e.get("stage_detail") else ""
+        seen = (f"in view in {e['frames_in_view']} frames from t={e['first_in_view_t']:.1f} s, detected in "
+                f"{e['frames_detected']}" if e["first_in_view_t"] is not None else "never in view")
+        obj = (f"; object {e['object_id']} ({e['object_observations']} observations, {e['object_colour']} "
+               f"{e['object_type']}, P(match) {e['object_p_match']:.2f}, at most {e['object_peak_p_match']:.2f})"
+               if e.get("object_id") is not None else "; no object within the scoring radius")
+        out.append(f"{e['eoi']} ({e['description']!r}, car {e['car']}, a {e['colour']} {e['type']}): "
+                   f"{e['stage']}{detail}\n    {seen}{obj}")
+    return out
 
 
 def add_explain_parser(sub: argparse._SubParsersAction) -> None:

@@ -64,8 +64,8 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
 
 def test_a_run_leaves_every_file(run_dir) -> None:
     out, metrics = run_dir
-    for name in ("scenario.json", "config.json", "events.jsonl", "report.json", "metrics.json", "trajectory.png",
-                 "frames.png"):
+    for name in ("scenario.json", "config.json", "events.jsonl", "report.json", "metrics.json", "eois.json",
+                 "trajectory.png", "frames.png"):
         assert (out / name).is_file(), name
     assert metrics["status"] in ("time_limit", "all_reported") and metrics["frames"] >= 20
     assert json.loads((out / "metrics.json").read_text()) == metrics

@@ -46,7 +46,9 @@ def observers(extra: Iterable[str] = ()) -> Plugins:
 
 def standard_observers(context: ObserverContext, progress: TextIO | None = None) -> list["Observer"]:
     """The observers of every run, in the order they finish: the progress bar (its last newline), then
-    report.json, metrics.json, events.jsonl, trajectory.png and frames.png."""
+    report.json, metrics.json, eois.json (where the mission lost each EOI), events.jsonl, trajectory.png and
+    frames.png."""
+    from .eoi_trace import EOITraceObserver
     from .events import EventLogObserver
     from .metrics import MetricsObserver
     from .pictures import ContactSheet, TrajectoryPicture
@@ -56,6 +58,7 @@ def standard_observers(context: ObserverContext, progress: TextIO | None = None)
     metrics = MetricsObserver(context.out / "metrics.json", context.config.name, context.config.speed_mps)
     out: list[Observer] = [ProgressBar(progress)] if progress is not None else []
     out += [ReportWriter(context.out / "report.json", context.config.name), metrics,
+            EOITraceObserver(context.out / "eois.json", context.config.worldmodel.report_threshold),
             EventLogObserver(context.out / "events.jsonl", context.config.name),
             TrajectoryPicture(context.out / "trajectory.png", context.config.name, metrics),
             ContactSheet(context.out / "frames.png", context.config.worldmodel.report_threshold)]

@@ -1,0 +1,162 @@
+"""`eois.json`: each EOI's true car followed through the pipeline, and the stage that lost it (`neusis.loss_analysis`).
+
+Written only for scenarios with ground truth for every EOI; it reads the truth and the frames the agent saw
+and changes nothing the agent sees.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mission import atomic_write_text
+from mission.descriptions import parse_description
+from mission.scoring import MATCH_RADIUS_M, score_reports
+from mission.world import resolve_world
+
+from ..loop import LoopObserver, RunEnd, RunStart, Tick
+from mission.track_scoring import TRACK_MATCH_RADIUS_M
+
+from ..loss_analysis import BOX_MARGIN_PX, MIN_APPARENT_PX, OCCLUSION_SLACK_M, EOITrace, loss_stage
+
+EOIS_FORMAT = "neusis-eois/1"
+
+
+def _top(probs: Any) -> str | None:
+    if not probs:
+        return None
+    items = dict(probs.probs if hasattr(probs, "probs") else probs)
+    return max(sorted(items), key=lambda k: items[k]) if items else None
+
+
+class EOITraceObserver(LoopObserver):
+    """Follows every EOI's true car (in view, detected, attributes, position) and writes `eois.json` at the end."""
+
+    def __init__(self, path: Path, report_threshold: float) -> None:
+        self.path = path
+        self.report_threshold = report_threshold
+        self.traces: dict[str, EOITrace] = {}
+        self.centres: dict[str, np.ndarray] = {}
+        self.lengths: dict[str, float] = {}
+        self.samples: dict[str, np.ndarray] = {}
+        """Per EOI: its car's box centre and roof corners, the points whose view counts."""
+        self.peak: dict[tuple[str, int], float] = {}
+        self.document: dict[str, Any] | None = None
+
+    def on_start(self, start: RunStart) -> None:
+        s = start.scenario
+        if any(e.id not in s.truth for e in s.mission.eois):
+            return
+        world = resolve_world(s)
+        for e in s.mission.eois:
+            car = world.car(s.truth[e.id])
+            self.traces[e.id] = EOITrace(e.id, e.description, car.id, car.color, car.type)
+            self.centres[e.id] = np.array(car.centre, dtype=np.float64)
+            self.lengths[e.id] = float(car.dimensions[0])
+            roof = [(x, y, car.dimensions[2]) for x, y in car.footprint().exterior.coords[:-1]]
+            self.samples[e.id] = np.array([car.centre, *roof], dtype=np.float64)
+
+    def on_tick(self, tick: Tick) -> None:
+        if not self.traces:
+            return
+        frame = tick.frame
+        k = frame.intrinsics
+        cam = frame.camera
+        obs = tick.observations.observations
+        for eoi, trace in self.traces.items():
+            c = self.centres[eoi]
+            pts = self.samples[eoi]
+            cam_pts = cam.world_to_camera(pts)
+            z = cam_pts[:, 2]
+            ok = z > 0.5
+            if not ok.any() or k.fx * self.lengths[eoi] / float(z[ok].min()) < MIN_APPARENT_PX:
+                continue
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u = k.fx * cam_pts[:, 0] / z + k.cx
+                v = k.fy * cam_pts[:, 1] / z + k.cy
+            ok &= (u >= 0) & (u < k.width) & (v >= 0) & (v < k.height)
+            seen = []
+            for i in np.flatnonzero(ok):
+                depth = float(frame.depth[int(v[i]), int(u[i])])
+                if not math.isfinite(depth) or depth >= z[i] - OCCLUSION_SLACK_M:  # nothing nearer covers it
+                    seen.append((float(u[i]), float(v[i])))
+            if not seen:
+                continue
+            trace.frames_in_view += 1
+            if trace.first_in_view_t is None:
+                trace.first_in_view_t = frame.t
+            m = BOX_MARGIN_PX
+            hits = [o for o in obs
+                    if any(o.detection.box[0] - m <= a < o.detection.box[2] + m and
+                           o.detection.box[1] - m <= b < o.detection.box[3] + m for a, b in seen)
+                    or float(np.linalg.norm(o.point.xyz - c)) <= TRACK_MATCH_RADIUS_M]
+            if not hits:
+                continue
+            trace.frames_detected += 1
+            if trace.first_detected_t is None:
+                trace.first_detected_t = frame.t
+            for o in hits:
+                for votes, labels in ((trace.colours, o.colors), (trace.types, o.types)):
+                    top = _top(labels)
+                    if top is not None:
+                        votes[top] = votes.get(top, 0) + 1
+                trace.position_errors_m.append(round(float(np.linalg.norm(o.point.xyz - c)), 2))
+        wm = tick.world_model
+        objects = list(wm.objects.values())
+        if not objects:
+            return
+        where = np.array([o.position for o in objects], dtype=np.float64)
+        for eoi in self.traces:  # the peak P(match) of the objects near each car, for "reported too late"
+            for i in np.flatnonzero(np.linalg.norm(where - self.centres[eoi], axis=1) <= MATCH_RADIUS_M):
+                obj = objects[int(i)]
+                key = (eoi, obj.id)
+                self.peak[key] = max(self.peak.get(key, 0.0), wm.match(obj, eoi)[0])
+
+    def on_end(self, end: RunEnd) -> None:
+        if not self.traces:
+            return
+        found = score_reports(end.scenario, [r.to_eoi_report() for r in end.online]).found
+        offline = {r.eoi_id: r for r in end.offline}
+        wm = end.agent.world_model if end.agent is not None else None
+        out = []
+        for eoi, trace in self.traces.items():
+            c = self.centres[eoi]
+            trace.found = bool(found.get(eoi))
+            if wm is not None:
+                near = [(float(np.linalg.norm(o.position - c)), o) for o in wm.objects.values()]
+                near = [(d, o) for d, o in near if d <= MATCH_RADIUS_M]
+                if near:
+                    d, obj = max(near, key=lambda x: (x[1].n, -x[0]))
+                    trace.object_id, trace.object_distance_m = obj.id, round(d, 2)
+                    trace.object_observations = obj.n
+                    trace.object_colour, trace.object_type = _top(obj.colors.probs), _top(obj.types.probs)
+                    trace.object_p_match = round(wm.match(obj, eoi)[0], 4)
+                    trace.object_peak_p_match = round(max(self.peak.get((eoi, obj.id), 0.0),
+                                                          trace.object_p_match), 4)
+            r = offline.get(eoi)
+            if r is not None:
+                trace.report_object_id = r.object_id
+                trace.report_distance_m = round(math.dist((r.x, r.y, r.z), c), 2)
+                trace.report_t = r.t
+            d = parse_description(trace.description)
+            stage = loss_stage(trace, self.report_threshold, d.holds)
+            out.append({**trace.document(), "stage": stage.name, "stage_detail": stage.detail})
+        self.document = {"format": EOIS_FORMAT, "report_threshold": self.report_threshold, "eois": out}
+        atomic_write_text(self.path, json.dumps(self.document, indent=2) + "\n")
+
+
+def read_eois(run_dir: Path) -> dict[str, Any] | None:
+    """From a run directory's eois.json: `stages` (EOI id -> stage, with its detail) and `in_view` (the share of
+    EOIs whose car was ever in view); None when it has none."""
+    try:
+        doc = json.loads((run_dir / "eois.json").read_text())
+        eois = doc["eois"]
+        stages = {e["eoi"]: e["stage"] + (f" ({e['stage_detail']})" if e.get("stage_detail") else "") for e in eois}
+        in_view = sum(e["frames_in_view"] > 0 for e in eois) / len(eois) if eois else None
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return {"stages": stages, "in_view": in_view}
