@@ -23,6 +23,7 @@ from .provenance import collect
 from .reason_cli import add_llm_options, llm_settings
 from .run_config import PRESETS, ConfigError, RunConfig, load_config
 from .suites import Suite, SuiteError, get_suite, write_suite
+from .bench_figures import write_figures
 from .loss_analysis import loss_table
 from .observers.eoi_trace import read_eois
 from .tables import TABLES, Table, side_by_side, table
@@ -392,4 +393,8 @@ def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path
              "", *loss_table(done, configs), "", *bound_table(done, configs), "", *paired_table(done, configs)]
     if paper is not None:
         lines += ["", *side_by_side(paper, done)]
+    figures = write_figures(done, configs, out)
+    if figures:
+        lines += ["", "Figures: " + ", ".join(f"[{p.name}]({p.name})" for p in figures) + " (success and offline F1 "
+                  "per condition; EOIs found against time with the oracle bound; every run's trajectory)."]
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from neusis.bench_figures import found_curve
 from neusis.bench_stats import METRICS
 from neusis.cli import main
 from neusis.run_cli import write_bench
@@ -95,3 +97,24 @@ def test_bench_table_takes_its_rows_and_refuses_configs_beside_it(tmp_path: Path
     assert "--table gives the configurations" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["bench", "--table", "7", "--suite", "smoke", "--out", str(tmp_path)])
+
+
+def test_bench_figures_are_drawn_and_the_gallery_links_each_picture(tmp_path: Path) -> None:
+    runs = []
+    for i, (w, tod) in enumerate((("clear", "day"), ("fog", "dusk"))):
+        for c in ("naive", "neusis"):
+            r = {**_run(c, f"s{i}", 0.5 + 0.5 * i, 0.5), "weather": w, "time_of_day": tod, "eois": 2,
+                 "mission_time_s": 300.0, "search_time_s": [40.0, 120.0 if i else None],
+                 "oracle_search_time_s": [20.0, 60.0]}
+            runs.append(r)
+            pic = tmp_path / "runs" / c / f"s{i}" / "trajectory.png"
+            pic.parent.mkdir(parents=True)
+            pic.write_bytes(b"\x89PNG")
+    write_bench(runs, ["naive", "neusis"], tmp_path)
+    for name in ("conditions.png", "found_vs_time.png"):
+        assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG", name
+    page = (tmp_path / "gallery.html").read_text()
+    assert page.count("<img ") == 4 and 'src="runs/neusis/s1/trajectory.png"' in page
+    assert "[gallery.html](gallery.html)" in (tmp_path / "results.md").read_text()
+    share = found_curve([[40.0, None], [40.0, 120.0]], 4, np.array([0.0, 40.0, 100.0, 120.0]))
+    assert share.tolist() == [0.0, 0.5, 0.5, 0.75]
