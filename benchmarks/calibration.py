@@ -19,7 +19,6 @@ observed frequency| weighted by the bin's count.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path
@@ -29,6 +28,7 @@ import numpy as np
 
 from mission.scoring import MATCH_RADIUS_M
 from mission.world import resolve_world
+from neusis.reliability import BINS, match_pairs, reliability
 from neusis.worldmodel_eval import Stream, record, replay
 from worldmodel import WorldModelConfig
 
@@ -36,7 +36,6 @@ FLIGHTS: tuple[tuple[int, str, str], ...] = (
     *((50000 + i, "clear", "day") for i in range(6)),
     (50006, "fog", "dusk"), (50007, "fog", "night"), (50008, "rain", "day"),
     (50009, "snow", "dusk"), (50010, "clear", "night"), (50011, "rain", "night"))
-BINS = 10
 RESULTS = Path(__file__).resolve().parent / "results"
 STAMP = "2026-12-16"
 
@@ -54,31 +53,7 @@ def stream_for(seed: int, weather: str, tod: str, frames: int, folder: Path) -> 
 def pairs(stream: Stream, confusion: str) -> list[tuple[float, bool]]:
     """(P(match), truth) for every (object, EOI) pair at the end of the replayed flight."""
     wm, _, _ = replay(stream, WorldModelConfig(mode="bayesian"), confusion)  # type: ignore[arg-type]
-    world = resolve_world(stream.scenario)
-    centres = {e.id: world.car(stream.scenario.truth[e.id]).centre for e in stream.scenario.mission.eois}
-    out = []
-    for obj in wm.objects.values():
-        for eoi, c in centres.items():
-            p = wm.match(obj, eoi)[0]
-            out.append((float(p), math.dist(tuple(float(v) for v in obj.position), c) <= MATCH_RADIUS_M))
-    return out
-
-
-def reliability(preds: list[tuple[float, bool]], bins: int = BINS) -> tuple[list[dict[str, Any]], float]:
-    """Per equal-width bin: range, mean predicted, observed frequency, count; and the ECE."""
-    p = np.array([x for x, _ in preds], dtype=np.float64)
-    y = np.array([t for _, t in preds], dtype=np.float64)
-    idx = np.minimum((p * bins).astype(int), bins - 1)
-    rows, ece = [], 0.0
-    for b in range(bins):
-        sel = idx == b
-        n = int(sel.sum())
-        mp = float(p[sel].mean()) if n else None
-        fr = float(y[sel].mean()) if n else None
-        if n:
-            ece += n / len(p) * abs(mp - fr)  # type: ignore[operator]
-        rows.append({"lo": b / bins, "hi": (b + 1) / bins, "mean_p": mp, "freq": fr, "n": n})
-    return rows, float(ece)
+    return match_pairs(wm, stream.scenario, resolve_world(stream.scenario))
 
 
 def _f(v: float | None) -> str:

@@ -18,11 +18,12 @@ from matplotlib.figure import Figure
 from mission import atomic_write_text
 
 from .bench_stats import METRICS, mean_ci
+from .reliability import BINS, reliability
 
 Run = dict[str, Any]
 
 #: The figures `write_figures` makes, by file name.
-FIGURES = ("conditions.png", "found_vs_time.png", "gallery.html")
+FIGURES = ("conditions.png", "found_vs_time.png", "reliability.png", "gallery.html")
 
 
 def condition(r: Run) -> str:
@@ -101,6 +102,36 @@ def found_figure(runs: Sequence[Run], configs: Sequence[str], path: Path) -> Non
     _save(fig, path)
 
 
+def reliability_figure(runs: Sequence[Run], configs: Sequence[str], path: Path) -> None:
+    """Reliability diagram of P(match) per configuration (runs' `calibration` pairs), with the pairs per bin."""
+    fig = Figure(figsize=(6.0, 7.0))
+    ax, hx = fig.add_subplot(4, 1, (1, 3)), fig.add_subplot(4, 1, 4)
+    ax.plot([0, 1], [0, 1], color="0.6", ls="--", lw=1, label="perfect calibration")
+    drawn = 0
+    for i, c in enumerate(configs):
+        pairs = [x for r in runs if r["config_name"] == c for x in (r.get("calibration") or [])]
+        if not pairs:
+            continue
+        rows, ece = reliability(pairs)
+        pts = [(b["mean_p"], b["freq"]) for b in rows if b["n"]]
+        ax.plot(*zip(*pts), marker="os^vDx"[i % 6], label=f"{c} (ECE {ece:.3f}, {len(pairs)} pairs)")
+        hx.bar(np.arange(BINS) / BINS + (i + 0.5) / (BINS * (len(configs) + 1)), [b["n"] for b in rows],
+               width=1 / (BINS * (len(configs) + 1)))
+        drawn += 1
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("observed frequency (object within 5 m of the EOI's car)")
+    ax.legend(fontsize=7, loc="upper left")
+    ax.grid(alpha=0.3)
+    ax.set_title("P(match) reliability at the end of each mission" + ("" if drawn else ": no pairs"), fontsize=9)
+    hx.set_yscale("log")
+    hx.set_xlim(0, 1)
+    hx.set_xlabel("predicted P(match)")
+    hx.set_ylabel("pairs")
+    fig.tight_layout()
+    _save(fig, path)
+
+
 def gallery_page(runs: Sequence[Run], configs: Sequence[str], out: Path) -> str:
     """An HTML page: one row per scenario, one trajectory picture per configuration (links relative to `out`)."""
     scenarios = sorted({r["scenario"] for r in runs})
@@ -130,5 +161,6 @@ def write_figures(runs: Sequence[Run], configs: Sequence[str], out: Path) -> lis
         return []
     conditions_figure(runs, configs, out / "conditions.png")
     found_figure(runs, configs, out / "found_vs_time.png")
+    reliability_figure(runs, configs, out / "reliability.png")
     atomic_write_text(out / "gallery.html", gallery_page(runs, configs, out))
     return [out / name for name in FIGURES]

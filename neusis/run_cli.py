@@ -25,6 +25,7 @@ from .run_config import PRESETS, ConfigError, RunConfig, load_config
 from .suites import Suite, SuiteError, get_suite, write_suite
 from .bench_figures import write_figures
 from .loss_analysis import loss_table
+from .reliability import calibration_table
 from .observers.eoi_trace import read_eois
 from .tables import TABLES, Table, side_by_side, table
 
@@ -390,11 +391,13 @@ def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path
              "of EOIs whose car was ever in view (an upper bound on success for the perception), path efficiency "
              "(success weighted by the oracle bound's flight time over ours, as SPL) and wall time per simulated "
              "step.", "", *_table(results, configs, EXTRA),
-             "", *loss_table(done, configs), "", *bound_table(done, configs), "", *paired_table(done, configs)]
+             "", *loss_table(done, configs), "", *calibration_table(done, configs), "", *bound_table(done, configs), "",
+             *paired_table(done, configs)]
     if paper is not None:
         lines += ["", *side_by_side(paper, done)]
     figures = write_figures(done, configs, out)
     if figures:
         lines += ["", "Figures: " + ", ".join(f"[{p.name}]({p.name})" for p in figures) + " (success and offline F1 "
-                  "per condition; EOIs found against time with the oracle bound; every run's trajectory)."]
+                  "per condition; EOIs found against time with the oracle bound; P(match) reliability; every run's "
+                  "trajectory)."]
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")

@@ -78,6 +78,7 @@ def test_a_car_on_the_first_leg_is_in_view_detected_and_found(tmp_path: Path, ca
     assert doc["format"] == "neusis-eois/1" and e["car"] == "red1" and e["frames_in_view"] > 0
     assert e["frames_detected"] > 0 and e["colours"].get("red", 0) > 0 and min(e["position_errors_m"]) < 2.0
     assert metrics["found"]["e"] and e["stage"] == "found"
+    assert any(hit and p >= 0.7 for p, hit in doc["calibration"]), "the found car's object is a true, confident pair"
     assert main(["explain", str(out), "--eoi", "e"]) == 0
     text = capsys.readouterr().out
     assert text.startswith("== where each EOI stands (loss analysis)\ne ('a red SUV', car red1, a red suv): found")

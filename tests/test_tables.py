@@ -105,16 +105,19 @@ def test_bench_figures_are_drawn_and_the_gallery_links_each_picture(tmp_path: Pa
         for c in ("naive", "neusis"):
             r = {**_run(c, f"s{i}", 0.5 + 0.5 * i, 0.5), "weather": w, "time_of_day": tod, "eois": 2,
                  "mission_time_s": 300.0, "search_time_s": [40.0, 120.0 if i else None],
-                 "oracle_search_time_s": [20.0, 60.0]}
+                 "oracle_search_time_s": [20.0, 60.0], "calibration": [(0.9, True), (0.05, False), (0.8, False)]}
             runs.append(r)
             pic = tmp_path / "runs" / c / f"s{i}" / "trajectory.png"
             pic.parent.mkdir(parents=True)
             pic.write_bytes(b"\x89PNG")
     write_bench(runs, ["naive", "neusis"], tmp_path)
-    for name in ("conditions.png", "found_vs_time.png"):
+    for name in ("conditions.png", "found_vs_time.png", "reliability.png"):
         assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG", name
     page = (tmp_path / "gallery.html").read_text()
     assert page.count("<img ") == 4 and 'src="runs/neusis/s1/trajectory.png"' in page
-    assert "[gallery.html](gallery.html)" in (tmp_path / "results.md").read_text()
+    md = (tmp_path / "results.md").read_text()
+    assert "[gallery.html](gallery.html)" in md
+    # per configuration 6 pairs: bins 0.0-0.1 (0.05, false) x2, 0.8-0.9 (0.8, false) x2, 0.9-1.0 (0.9, true) x2
+    assert "| neusis | 6 | 2 | 0.3167 | 4 | 0.4500 |" in md  # (0.05 + 0.8 + 0.1) / 3; (0.8 + 0.1) / 2
     share = found_curve([[40.0, None], [40.0, 120.0]], 4, np.array([0.0, 40.0, 100.0, 120.0]))
     assert share.tolist() == [0.0, 0.5, 0.5, 0.75]

@@ -16,12 +16,12 @@ import numpy as np
 from mission import atomic_write_text
 from mission.descriptions import parse_description
 from mission.scoring import MATCH_RADIUS_M, score_reports
-from mission.world import resolve_world
+from mission.track_scoring import TRACK_MATCH_RADIUS_M
+from mission.world import ResolvedWorld, resolve_world
 
 from ..loop import LoopObserver, RunEnd, RunStart, Tick
-from mission.track_scoring import TRACK_MATCH_RADIUS_M
-
 from ..loss_analysis import BOX_MARGIN_PX, MIN_APPARENT_PX, OCCLUSION_SLACK_M, EOITrace, loss_stage
+from ..reliability import match_pairs
 
 EOIS_FORMAT = "neusis-eois/1"
 
@@ -46,12 +46,13 @@ class EOITraceObserver(LoopObserver):
         """Per EOI: its car's box centre and roof corners, the points whose view counts."""
         self.peak: dict[tuple[str, int], float] = {}
         self.document: dict[str, Any] | None = None
+        self.world: ResolvedWorld | None = None
 
     def on_start(self, start: RunStart) -> None:
         s = start.scenario
         if any(e.id not in s.truth for e in s.mission.eois):
             return
-        world = resolve_world(s)
+        world = self.world = resolve_world(s)
         for e in s.mission.eois:
             car = world.car(s.truth[e.id])
             self.traces[e.id] = EOITrace(e.id, e.description, car.id, car.color, car.type)
@@ -145,18 +146,21 @@ class EOITraceObserver(LoopObserver):
             d = parse_description(trace.description)
             stage = loss_stage(trace, self.report_threshold, d.holds)
             out.append({**trace.document(), "stage": stage.name, "stage_detail": stage.detail})
-        self.document = {"format": EOIS_FORMAT, "report_threshold": self.report_threshold, "eois": out}
+        pairs = match_pairs(wm, end.scenario, self.world) if wm is not None and self.world is not None else []
+        self.document = {"format": EOIS_FORMAT, "report_threshold": self.report_threshold, "eois": out,
+                         "calibration": [[round(p, 4), hit] for p, hit in pairs]}
         atomic_write_text(self.path, json.dumps(self.document, indent=2) + "\n")
 
 
 def read_eois(run_dir: Path) -> dict[str, Any] | None:
-    """From a run directory's eois.json: `stages` (EOI id -> stage, with its detail) and `in_view` (the share of
-    EOIs whose car was ever in view); None when it has none."""
+    """From a run directory's eois.json: `stages` (EOI id -> stage, with its detail), `in_view` (the share of EOIs
+    whose car was ever in view) and `calibration` ((P(match), truth) pairs); None when it has none."""
     try:
         doc = json.loads((run_dir / "eois.json").read_text())
         eois = doc["eois"]
         stages = {e["eoi"]: e["stage"] + (f" ({e['stage_detail']})" if e.get("stage_detail") else "") for e in eois}
         in_view = sum(e["frames_in_view"] > 0 for e in eois) / len(eois) if eois else None
+        pairs = [(float(p), bool(hit)) for p, hit in doc.get("calibration", [])]
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    return {"stages": stages, "in_view": in_view}
+    return {"stages": stages, "in_view": in_view, "calibration": pairs}
