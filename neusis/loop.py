@@ -189,7 +189,7 @@ class MissionLoop:
         beliefs = beliefs if beliefs is not None else wm.belief_map()
         self._last_beliefs = beliefs
         return PlanningState(t, float(scenario.mission.time_limit_s) - t, position, self.settings.speed_mps,
-                             scenario.mission, beliefs, wm.coverage.snapshot(), tuple(wm.standing.values()),
+                             scenario.mission, beliefs, wm.coverage.snapshot(), tuple(wm.settled.values()),
                              agent.navigator,
                              trigger)
 

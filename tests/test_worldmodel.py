@@ -333,6 +333,28 @@ def test_doubt_below_the_report_threshold_restarts_the_confidence_clock() -> Non
         assert not wm.confident()
 
 
+def test_a_report_below_the_settle_threshold_stands_but_does_not_count_as_found() -> None:
+    config = WorldModelConfig(report_threshold=0.7, settle_threshold=0.95, confident_s=0.0)
+    wm = WorldModel(scenario().mission, knowledge(), config)
+    wm.update(frame(1, obs(1, point(20, 20), RED, SUV)))
+    [made] = wm.update(frame(2, obs(2, point(20, 20), RED, SUV)))
+    [o] = wm.objects.values()
+    assert 0.7 <= wm.match(o, "e1")[0] < 0.95 and wm.standing == {"e1": made}
+    assert wm.settled == {} and not wm.confident()  # reported, yet the search and the mission go on
+    k = 3
+    while wm.match(o, "e1")[0] < 0.95:  # more looks at the same red SUV raise the belief past the settle threshold
+        wm.update(frame(k, obs(k, point(20, 20), RED, SUV)))
+        k += 1
+        assert k < 40
+    assert set(wm.settled) == {"e1"} and wm.confident()
+    plain = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, confident_s=0.0))
+    plain.update(frame(1, obs(1, point(20, 20), RED, SUV)))
+    plain.update(frame(2, obs(2, point(20, 20), RED, SUV)))
+    assert plain.settled == plain.standing and plain.confident()  # unset: every standing report counts
+    with pytest.raises(ValueError, match="settle_threshold"):
+        WorldModelConfig(report_threshold=0.8, settle_threshold=0.75)
+
+
 @pytest.mark.parametrize("mode", ["none", "reasoning"])
 def test_modes_without_accumulation_never_withdraw(mode: str) -> None:
     wm = WorldModel(scenario().mission, knowledge(), WorldModelConfig(mode=mode))

@@ -56,6 +56,10 @@ class WorldModelConfig(BaseModel):
                                       "below this is withdrawn and the EOI searched for again (accumulating modes)")
     confident_s: float = Field(5.0, ge=0, description="the mission may end once every EOI's standing report has "
                                "stayed at or above report_threshold for this long (simulated s; 0: once reported)")
+    settle_threshold: float | None = Field(None, gt=0, le=1, description="P(match) a standing report's object must "
+                                           "hold for its EOI to count as found: the planner stops searching for it, "
+                                           "and the mission may end once every EOI has held it for confident_s; None: "
+                                           "report_threshold, and every standing report counts as found")
     moved_m: float = Field(2.0, gt=0, description="a reported object that moved this far is reported again")
     gate_chi2: float = Field(GATE_CHI2_3D_99, gt=0, description="Mahalanobis gate (d^2, 3 dof)")
     track_gate_chi2: float | None = Field(None, gt=0, description="gate (d^2, 3 dof) for an observation whose track id "
@@ -77,6 +81,9 @@ class WorldModelConfig(BaseModel):
     @model_validator(mode="after")
     def _withdraw_below_report(self) -> "WorldModelConfig":
         """A withdrawal threshold above the report threshold would take back every report at once."""
+        if self.settle_threshold is not None and self.settle_threshold < self.report_threshold:
+            raise ValueError(f"settle_threshold ({self.settle_threshold}) must not be below report_threshold "
+                             f"({self.report_threshold})")
         if self.withdraw_threshold > self.report_threshold:
             raise ValueError(f"withdraw_threshold ({self.withdraw_threshold}) must not exceed report_threshold "
                              f"({self.report_threshold})")
@@ -208,9 +215,22 @@ class WorldModel:
         """EOI id -> the report that stands for it now (the latest one made and not withdrawn)."""
         return dict(self._reported)
 
+    @property
+    def settled(self) -> dict[str, Report]:
+        """EOI id -> its standing report, for the EOIs that count as found (what the planner no longer searches
+        for): every standing report, or with `settle_threshold` those whose object holds at least it now."""
+        if self.config.settle_threshold is None:
+            return dict(self._reported)
+        return {e: r for e, r in self._reported.items() if self._current_p(e, r) >= self.config.settle_threshold}
+
+    def _current_p(self, eoi: str, report: Report) -> float:
+        """P(match) of a standing report's object now (the report's own when the object is gone or not kept)."""
+        obj = self.objects.get(report.object_id) if self.accumulating else None
+        return self.match(obj, eoi)[0] if obj is not None else report.probability
+
     def confident(self) -> bool:
-        """Every EOI has a standing report whose object stayed at or above the report threshold for
-        `confident_s` (the mission's stopping rule)."""
+        """Every EOI has a standing report whose object stayed at or above the report threshold (or
+        `settle_threshold`) for `confident_s` (the mission's stopping rule)."""
         return all(self._reported.get(e) is not None and (since := self._confident_since.get(e)) is not None
                    and self.t - since >= self.config.confident_s - 1e-9 for e in self.descriptions)
 
@@ -351,10 +371,9 @@ class WorldModel:
 
     def _track_confidence(self) -> None:
         """Since when each standing report's object has stayed at or above the report threshold."""
+        threshold = self.config.settle_threshold or self.config.report_threshold
         for eoi, current in self._reported.items():
-            obj = self.objects.get(current.object_id) if self.accumulating else None
-            p = self.match(obj, eoi)[0] if obj is not None else current.probability
-            if p < self.config.report_threshold:
+            if self._current_p(eoi, current) < threshold:
                 self._confident_since[eoi] = None
             elif self._confident_since.get(eoi) is None:
                 self._confident_since[eoi] = self.t
