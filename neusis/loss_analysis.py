@@ -12,7 +12,7 @@ and at the end the world-model object that stands for the car: of the objects wi
 the one with most observations (else the nearest), its P(match) and most probable colour and type.
 
 The stage of an EOI (`loss_stage`) is the first of these that failed, in pipeline order:
-  found                 the final report is within the scoring radius of the true car
+  found                 an online report lay within the scoring radius of the true car (as success counts)
   never in view         the camera never had the car in view
   not detected          in view, but no observation's box ever held it
   misclassified         detected, but the object's (else the observations') most probable colour or type is
@@ -31,6 +31,8 @@ import statistics
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from typing import Any
+
+from mission.scoring import MATCH_RADIUS_M
 
 #: A car counts as in view only if its length spans at least this many pixels.
 MIN_APPARENT_PX = 6.0
@@ -70,6 +72,8 @@ class EOITrace:
     report_distance_m: float | None = None
     report_t: float | None = None
     found: bool = False
+    found_t: float | None = None
+    """When the first correct online report came (s)."""
 
     def document(self) -> dict[str, Any]:
         return asdict(self)
@@ -91,9 +95,12 @@ def _top(votes: dict[str, int]) -> str | None:
 
 
 def _elsewhere(trace: EOITrace) -> str:
-    """'reported on another car N m away' when the final report for the EOI lies elsewhere."""
+    """Where the final (offline) report for the EOI lies, when there is one: on another object N m away, or on
+    the car although no online report was (success counts the online reports)."""
     if trace.report_distance_m is None:
         return ""
+    if trace.report_distance_m <= MATCH_RADIUS_M:
+        return "only the offline report lies on the car"
     return f"reported on another object {trace.report_distance_m:.0f} m away"
 
 
@@ -113,7 +120,7 @@ def _first_failure(trace: EOITrace, report_threshold: float, holds: Any) -> Stag
         return holds(colour, car_type) if holds is not None else (colour, car_type) == (trace.colour, trace.type)
 
     if trace.found:
-        return Stage("found", f"at {trace.report_t:.1f} s" if trace.report_t is not None else "")
+        return Stage("found", f"at {trace.found_t:.1f} s" if trace.found_t is not None else "")
     if trace.frames_in_view == 0:
         return Stage("never in view")
     if trace.frames_detected == 0:

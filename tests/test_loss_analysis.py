@@ -27,7 +27,7 @@ def _with(**changes) -> EOITrace:
 
 
 @pytest.mark.parametrize("trace,name,detail", [
-    (_with(found=True, report_object_id=3, report_distance_m=0.5, report_t=40.0), "found", "at 40.0 s"),
+    (_with(found=True, found_t=40.0, report_object_id=3, report_distance_m=0.5, report_t=300.0), "found", "at 40.0 s"),
     (_with(frames_in_view=0, first_in_view_t=None, frames_detected=0), "never in view", ""),
     (_with(frames_detected=0, colours={}, types={}), "not detected", "in view in 9 frames"),
     (_with(object_colour="orange"), "misclassified", "colour orange, is red"),
@@ -91,3 +91,8 @@ def test_a_car_the_camera_never_reaches_is_never_in_view(tmp_path: Path) -> None
                         1.0)
     (e,) = json.loads((out / "eois.json").read_text())["eois"]
     assert not metrics["found"]["e"] and e["frames_in_view"] == 0 and e["stage"] == "never in view"
+
+
+def test_an_offline_report_on_the_car_without_an_online_one_is_said_so() -> None:
+    lucky = _with(object_colour="white", colour="silver", report_object_id=3, report_distance_m=0.4)
+    assert str(loss_stage(lucky, 0.7)) == "misclassified (colour white, is silver; only the offline report lies on the car)"

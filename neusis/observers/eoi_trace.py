@@ -6,6 +6,7 @@ and changes nothing the agent sees.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -120,13 +121,14 @@ class EOITraceObserver(LoopObserver):
     def on_end(self, end: RunEnd) -> None:
         if not self.traces:
             return
-        found = score_reports(end.scenario, [r.to_eoi_report() for r in end.online]).found
+        online = score_reports(end.scenario, [r.to_eoi_report() for r in end.online])
         offline = {r.eoi_id: r for r in end.offline}
         wm = end.agent.world_model if end.agent is not None else None
         out = []
         for eoi, trace in self.traces.items():
             c = self.centres[eoi]
-            trace.found = bool(found.get(eoi))
+            trace.found = bool(online.found.get(eoi))
+            trace.found_t = online.first_correct_t.get(eoi)
             if wm is not None:
                 near = [(float(np.linalg.norm(o.position - c)), o) for o in wm.objects.values()]
                 near = [(d, o) for d, o in near if d <= MATCH_RADIUS_M]
@@ -153,12 +155,18 @@ class EOITraceObserver(LoopObserver):
 
 
 def read_eois(run_dir: Path) -> dict[str, Any] | None:
-    """From a run directory's eois.json: `stages` (EOI id -> stage, with its detail), `in_view` (the share of EOIs
-    whose car was ever in view) and `calibration` ((P(match), truth) pairs); None when it has none."""
+    """From a run directory's eois.json: `stages` (EOI id -> stage with its detail, judged again from the stored
+    trace by today's `loss_stage`), `in_view` (the share of EOIs whose car was ever in view) and `calibration`
+    ((P(match), truth) pairs); None when it has none."""
     try:
         doc = json.loads((run_dir / "eois.json").read_text())
         eois = doc["eois"]
-        stages = {e["eoi"]: e["stage"] + (f" ({e['stage_detail']})" if e.get("stage_detail") else "") for e in eois}
+        names = {f.name for f in dataclasses.fields(EOITrace)}
+        stages = {}
+        for e in eois:
+            trace = EOITrace(**{k: v for k, v in e.items() if k in names})
+            stages[e["eoi"]] = str(loss_stage(trace, float(doc["report_threshold"]),
+                                              parse_description(trace.description).holds))
         in_view = sum(e["frames_in_view"] > 0 for e in eois) / len(eois) if eois else None
         pairs = [(float(p), bool(hit)) for p, hit in doc.get("calibration", [])]
     except (OSError, ValueError, KeyError, TypeError):
