@@ -57,8 +57,8 @@ def conditions_figure(runs: Sequence[Run], configs: Sequence[str], path: Path) -
         ax.set_ylabel(title)
         ax.grid(axis="y", alpha=0.3)
         if row == 0:
-            ax.legend(fontsize=7, ncol=min(3, len(configs)), loc="lower left")
-            ax.set_title("per condition (mean ± 95 % interval over scenarios)")
+            ax.legend(fontsize=7, ncol=min(4, len(configs)), loc="lower left", bbox_to_anchor=(0.0, 1.01))
+    fig.suptitle("per condition (mean ± 95 % interval over scenarios)", fontsize=10)
     fig.tight_layout()
     _save(fig, path)
 
