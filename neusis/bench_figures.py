@@ -51,7 +51,9 @@ def conditions_figure(runs: Sequence[Run], configs: Sequence[str], path: Path) -
                 m, h, n = mean_ci(vals)
                 means.append(m if n else 0.0)
                 halves.append(h if n > 1 else 0.0)
-            ax.bar(x + (i - (len(configs) - 1) / 2) * width, means, width, yerr=halves, capsize=2, label=c)
+            low = [min(h, m) for m, h in zip(means, halves)]  # the interval clipped to [0, 100] %
+            high = [min(h, 100 - m) for m, h in zip(means, halves)]
+            ax.bar(x + (i - (len(configs) - 1) / 2) * width, means, width, yerr=[low, high], capsize=2, label=c)
         ax.set_xticks(x, [*conds, "all"], fontsize=8)
         ax.set_ylim(0, 105)
         ax.set_ylabel(title)
