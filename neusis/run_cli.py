@@ -382,7 +382,7 @@ def write_bench(results: list[dict[str, Any]], configs: Sequence[str], out: Path
         w.writerow([r["config_name"], r["scenario"], r.get("status"),
                     *[(f"{f(r):.3f}" if ok and f(r) is not None else "") for _, f in every]])
     atomic_write_text(out / "results.csv", buf.getvalue())
-    about = [f"Suite `{suite.name}` version {suite.version} ({len(suite.entries)} scenarios: {suite.description}).",
+    about = [f"Suite `{suite.name}` version {suite.version}, {len(suite.entries)} scenarios ({suite.description}).",
              ""] if suite is not None else []
     done = [r for r in results if _scored(r)]
     lines = ["# neusis bench", "", collect().markdown(), *about, *_table(results, configs, COLUMNS), "",

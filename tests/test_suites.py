@@ -118,6 +118,6 @@ def test_bench_runs_a_suite_and_names_it(tmp_path: Path) -> None:
         rows = list(csv.DictReader(f))
     assert sorted(r["scenario"] for r in rows) == sorted(e.label for e in get_suite("smoke").entries)
     assert all(r["status"] in ("time_limit", "all_reported") for r in rows)
-    assert "Suite `smoke` version 1 (4 scenarios" in (out / "results.md").read_text()
+    assert "Suite `smoke` version 1, 4 scenarios (" in (out / "results.md").read_text()
     scenario = json.loads((out / "scenarios" / f"{rows[0]['scenario']}.json").read_text())
     assert scenario["world"]["seed"] in {e.seed for e in get_suite("smoke").entries}
