@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
 version = {args.version}
 
 [suites.standard]
-description = "48 scenarios: 1-4 EOIs, 2-6 AOIs, 0-4 KOZs; half clear day, half fog, snow, rain, dusk, night and combinations"
+description = "1-4 EOIs, 2-6 AOIs, 0-4 KOZs; half clear day, half fog, snow, rain, dusk, night and combinations"
 scenarios = [
 {_rows(std)}
 ]
