@@ -269,9 +269,7 @@ def _attempt(rng: np.random.Generator, req: GeneratorRequest, layout: Layout, n_
                 return None
         near = [n for n in near if n not in eoi_combos]
         for i in rng.permutation(len(near))[: int(rng.integers(1, 4))]:
-            keys = list(prior)
-            where = aois[keys[int(rng.integers(len(keys)))]]
-            if placer.place(near[int(i)][0], near[int(i)][1], inside=where, outside=None) is None:
+            if not _place_in_prior(rng, placer, aois, prior, near[int(i)]):
                 return None
     # neutral ids, in random order, so that an id reveals nothing about the truth
     order = rng.permutation(len(placer.placed))

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import statistics
 from collections import Counter
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -90,8 +91,9 @@ class Stage:
         return self.name + (f" ({self.detail})" if self.detail else "")
 
 
-def _top(votes: dict[str, int]) -> str | None:
-    return max(sorted(votes), key=lambda k: votes[k]) if votes else None
+def top_label(scores: Mapping[str, float] | None) -> str | None:
+    """The label with the highest score or count (the first in name order on a tie); None for none."""
+    return max(sorted(scores), key=lambda k: scores[k]) if scores else None
 
 
 def _elsewhere(trace: EOITrace) -> str:
@@ -125,8 +127,8 @@ def _first_failure(trace: EOITrace, report_threshold: float, holds: Any) -> Stag
         return Stage("never in view")
     if trace.frames_detected == 0:
         return Stage("not detected", f"in view in {trace.frames_in_view} frames")
-    colour = trace.object_colour or _top(trace.colours)
-    car_type = trace.object_type or _top(trace.types)
+    colour = trace.object_colour or top_label(trace.colours)
+    car_type = trace.object_type or top_label(trace.types)
     wrong = []
     if colour is not None and not satisfies(colour, trace.type):
         wrong.append(f"colour {colour}, is {trace.colour}")

@@ -6,7 +6,6 @@ import argparse
 import csv
 import io
 import json
-import math
 import subprocess
 import sys
 import time
@@ -18,7 +17,7 @@ from typing import Any
 from mission import EVALUATION_SEEDS, GeneratorRequest, ScenarioError, atomic_write_text, generate_scenario, load_scenario
 
 from .arguments import TIMES_OF_DAY, WEATHERS, parse_seeds
-from .bench_stats import METRICS, bound_table, columns, mean_ci, paired_table
+from .bench_stats import METRICS, bound_table, columns, fmt_mean, mean_ci, paired_table
 from .provenance import collect
 from .reason_cli import add_llm_options, llm_settings
 from .run_config import PRESETS, ConfigError, RunConfig, load_config
@@ -362,8 +361,7 @@ def _table(results: list[dict[str, Any]], configs: Sequence[str],
         cells = []
         for _, f in cols:
             m, h, n = mean_ci([f(r) for r in good])
-            count = f" (n={n})" if n != len(good) else ""
-            cells.append("-" if n == 0 else (f"{m:.1f} ± {h:.1f}" if not math.isnan(h) else f"{m:.1f}") + count)
+            cells.append(fmt_mean(m, h, n) + (f" (n={n})" if 0 < n != len(good) else ""))
         failed = len(rows) - len(good)
         lines.append(f"| {c} | {len(good)}{f' (+{failed} failed)' if failed else ''} | " + " | ".join(cells) + " |")
     return lines

@@ -310,10 +310,13 @@ def cmd_explain(args: argparse.Namespace) -> int:
 def _eoi_stages(path: Path, eoi: str | None) -> list[str] | None:
     """Lines on each EOI's stage and trace from a run's eois.json ([] when there is none, as for a run without
     ground truth); None, after printing the error, when `eoi` is not one of the run's EOIs."""
+    from .observers.eoi_trace import judge
+
     try:
         doc = json.loads(path.read_text())
         traces = doc["eois"]
-    except (OSError, ValueError, KeyError):
+        stages = judge(doc)
+    except (OSError, ValueError, KeyError, TypeError):
         return []
     if eoi is not None and eoi not in {e["eoi"] for e in traces}:
         print(f"neusis: error: {path}: no EOI {eoi!r} (EOIs: {', '.join(e['eoi'] for e in traces)})", file=sys.stderr)
@@ -322,14 +325,13 @@ def _eoi_stages(path: Path, eoi: str | None) -> list[str] | None:
     for e in traces:
         if eoi is not None and e["eoi"] != eoi:
             continue
-        detail = f" ({e['stage_detail']})" if e.get("stage_detail") else ""
         seen = (f"in view in {e['frames_in_view']} frames from t={e['first_in_view_t']:.1f} s, detected in "
                 f"{e['frames_detected']}" if e["first_in_view_t"] is not None else "never in view")
         obj = (f"; object {e['object_id']} ({e['object_observations']} observations, {e['object_colour']} "
                f"{e['object_type']}, P(match) {e['object_p_match']:.2f}, at most {e['object_peak_p_match']:.2f})"
                if e.get("object_id") is not None else "; no object within the scoring radius")
         out.append(f"{e['eoi']} ({e['description']!r}, car {e['car']}, a {e['colour']} {e['type']}): "
-                   f"{e['stage']}{detail}\n    {seen}{obj}")
+                   f"{stages[e['eoi']]}\n    {seen}{obj}")
     return out
 
 

@@ -15,23 +15,17 @@ from typing import Any
 import numpy as np
 
 from mission import atomic_write_text
+from mission.camera import project
 from mission.descriptions import parse_description
 from mission.scoring import MATCH_RADIUS_M, score_reports
 from mission.track_scoring import TRACK_MATCH_RADIUS_M
 from mission.world import ResolvedWorld, resolve_world
 
 from ..loop import LoopObserver, RunEnd, RunStart, Tick
-from ..loss_analysis import BOX_MARGIN_PX, MIN_APPARENT_PX, OCCLUSION_SLACK_M, EOITrace, loss_stage
+from ..loss_analysis import BOX_MARGIN_PX, MIN_APPARENT_PX, OCCLUSION_SLACK_M, EOITrace, Stage, loss_stage, top_label
 from ..reliability import match_pairs
 
 EOIS_FORMAT = "neusis-eois/1"
-
-
-def _top(probs: Any) -> str | None:
-    if not probs:
-        return None
-    items = dict(probs.probs if hasattr(probs, "probs") else probs)
-    return max(sorted(items), key=lambda k: items[k]) if items else None
 
 
 class EOITraceObserver(LoopObserver):
@@ -46,7 +40,6 @@ class EOITraceObserver(LoopObserver):
         self.samples: dict[str, np.ndarray] = {}
         """Per EOI: its car's box centre and roof corners, the points whose view counts."""
         self.peak: dict[tuple[str, int], float] = {}
-        self.document: dict[str, Any] | None = None
         self.world: ResolvedWorld | None = None
 
     def on_start(self, start: RunStart) -> None:
@@ -72,14 +65,11 @@ class EOITraceObserver(LoopObserver):
         for eoi, trace in self.traces.items():
             c = self.centres[eoi]
             pts = self.samples[eoi]
-            cam_pts = cam.world_to_camera(pts)
-            z = cam_pts[:, 2]
-            ok = z > 0.5
+            uv, ok = project(cam, k, pts, min_depth=0.5)
+            z = cam.world_to_camera(pts)[:, 2]
             if not ok.any() or k.fx * self.lengths[eoi] / float(z[ok].min()) < MIN_APPARENT_PX:
                 continue
-            with np.errstate(divide="ignore", invalid="ignore"):
-                u = k.fx * cam_pts[:, 0] / z + k.cx
-                v = k.fy * cam_pts[:, 1] / z + k.cy
+            u, v = uv[:, 0], uv[:, 1]
             ok &= (u >= 0) & (u < k.width) & (v >= 0) & (v < k.height)
             seen = []
             for i in np.flatnonzero(ok):
@@ -103,7 +93,7 @@ class EOITraceObserver(LoopObserver):
                 trace.first_detected_t = frame.t
             for o in hits:
                 for votes, labels in ((trace.colours, o.colors), (trace.types, o.types)):
-                    top = _top(labels)
+                    top = top_label(labels)
                     if top is not None:
                         votes[top] = votes.get(top, 0) + 1
                 trace.position_errors_m.append(round(float(np.linalg.norm(o.point.xyz - c)), 2))
@@ -136,7 +126,7 @@ class EOITraceObserver(LoopObserver):
                     d, obj = max(near, key=lambda x: (x[1].n, -x[0]))
                     trace.object_id, trace.object_distance_m = obj.id, round(d, 2)
                     trace.object_observations = obj.n
-                    trace.object_colour, trace.object_type = _top(obj.colors.probs), _top(obj.types.probs)
+                    trace.object_colour, trace.object_type = top_label(obj.colors.probs), top_label(obj.types.probs)
                     trace.object_p_match = round(wm.match(obj, eoi)[0], 4)
                     trace.object_peak_p_match = round(max(self.peak.get((eoi, obj.id), 0.0),
                                                           trace.object_p_match), 4)
@@ -149,24 +139,28 @@ class EOITraceObserver(LoopObserver):
             stage = loss_stage(trace, self.report_threshold, d.holds)
             out.append({**trace.document(), "stage": stage.name, "stage_detail": stage.detail})
         pairs = match_pairs(wm, end.scenario, self.world) if wm is not None and self.world is not None else []
-        self.document = {"format": EOIS_FORMAT, "report_threshold": self.report_threshold, "eois": out,
-                         "calibration": [[round(p, 4), hit] for p, hit in pairs]}
-        atomic_write_text(self.path, json.dumps(self.document, indent=2) + "\n")
+        document = {"format": EOIS_FORMAT, "report_threshold": self.report_threshold, "eois": out,
+                    "calibration": [[round(p, 4), hit] for p, hit in pairs]}
+        atomic_write_text(self.path, json.dumps(document, indent=2) + "\n")
+
+
+def judge(doc: dict[str, Any]) -> dict[str, Stage]:
+    """EOI id -> its stage, judged by today's `loss_stage` from the traces an eois.json document stores."""
+    names = {f.name for f in dataclasses.fields(EOITrace)}
+    out = {}
+    for e in doc["eois"]:
+        trace = EOITrace(**{k: v for k, v in e.items() if k in names})
+        out[e["eoi"]] = loss_stage(trace, float(doc["report_threshold"]), parse_description(trace.description).holds)
+    return out
 
 
 def read_eois(run_dir: Path) -> dict[str, Any] | None:
-    """From a run directory's eois.json: `stages` (EOI id -> stage with its detail, judged again from the stored
-    trace by today's `loss_stage`), `in_view` (the share of EOIs whose car was ever in view) and `calibration`
-    ((P(match), truth) pairs); None when it has none."""
+    """From a run directory's eois.json: `stages` (EOI id -> stage with its detail, `judge`), `in_view` (the share
+    of EOIs whose car was ever in view) and `calibration` ((P(match), truth) pairs); None when it has none."""
     try:
         doc = json.loads((run_dir / "eois.json").read_text())
         eois = doc["eois"]
-        names = {f.name for f in dataclasses.fields(EOITrace)}
-        stages = {}
-        for e in eois:
-            trace = EOITrace(**{k: v for k, v in e.items() if k in names})
-            stages[e["eoi"]] = str(loss_stage(trace, float(doc["report_threshold"]),
-                                              parse_description(trace.description).holds))
+        stages = {eoi: str(stage) for eoi, stage in judge(doc).items()}
         in_view = sum(e["frames_in_view"] > 0 for e in eois) / len(eois) if eois else None
         pairs = [(float(p), bool(hit)) for p, hit in doc.get("calibration", [])]
     except (OSError, ValueError, KeyError, TypeError):
