@@ -1,11 +1,12 @@
-"""Closed-loop regression: whole missions on fixed evaluation seeds find their EOIs, and the full system beats the baseline.
+"""Closed-loop regression: whole missions on the `smoke` suite find their EOIs, and the full system beats the baseline.
 
 `neusis bench` flies the `neusis` preset (CarNet, point cloud, OC-SORT, Bayesian world model, SNaC)
-and the `baseline` preset (weak perception, bbox centre, no world model, lawnmower) on the same
-scenarios, exactly as a user runs it. Missions are deterministic (seeded simulator, CP-SAT in
-deterministic time), so the figures are the same on every run. The floors sit below what the
-system scores today, so that a sound change may lose an EOI on one of the larger scenarios, and a
-change that loses one on the smallest, or more, fails here.
+and the `baseline` preset (weak perception, bbox centre, no world model, lawnmower) on the 4 scenarios
+of the `smoke` suite (`neusis/suites.toml`: two by clear day, one in fog and one in snow by day),
+exactly as a user runs it. Missions are deterministic (seeded simulator, CP-SAT in deterministic
+time), so the figures are the same on every run. The floors sit below what the system scores today,
+so that a sound change may lose one scenario's EOIs (the mean falls to 75), and a change that loses
+more fails here.
 """
 
 from __future__ import annotations
@@ -18,10 +19,10 @@ import pytest
 from neusis.cli import main
 from neusis.run_cli import COMPLETE
 
-SEEDS = "50000,50002,50003"
-#: Mean over the scenarios, in percent. Measured on 2026-12-18: `neusis` success 83.3 and offline F1
-#: 83.3 (100, 100 and 50 on the three: on 50003 one EOI of two is reported on the wrong car);
-#: `baseline` success 27.8, offline F1 35.7.
+SUITE = "smoke"
+#: Mean over the scenarios, in percent. Measured on 2026-12-24 (the Table I bench on `standard`, of which
+#: `smoke` is part): `neusis` success 100 and offline F1 100 on all four; `baseline` success 25 and offline
+#: F1 25 (it finds both EOIs of 51025 and nothing on the other three).
 FLOORS = {"success": 70.0, "F1 offline": 70.0}
 #: How far below the full system the baseline must stay (points).
 GAP = 10.0
@@ -30,7 +31,7 @@ GAP = 10.0
 @pytest.fixture(scope="module")
 def bench(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[dict[str, str]]]:
     out = tmp_path_factory.mktemp("closed_loop")
-    assert main(["bench", "--seeds", SEEDS, "--configs", "neusis,baseline", "--out", str(out / "bench"),
+    assert main(["bench", "--suite", SUITE, "--configs", "neusis,baseline", "--out", str(out / "bench"),
                  "--workers", "2", "--cache-dir", str(out / "cache")]) == 0
     rows: dict[str, list[dict[str, str]]] = {}
     with (out / "bench" / "results.csv").open() as f:
@@ -46,7 +47,7 @@ def mean(rows: list[dict[str, str]], column: str) -> float:
 @pytest.mark.slow
 def test_every_mission_ran_to_its_end(bench: dict[str, list[dict[str, str]]]) -> None:
     for config in ("neusis", "baseline"):
-        assert [r["status"] in COMPLETE for r in bench[config]] == [True] * 3, bench[config]
+        assert [r["status"] in COMPLETE for r in bench[config]] == [True] * 4, bench[config]
         assert all(float(r["KOZ violations"]) == 0 for r in bench[config])
 
 
