@@ -18,6 +18,7 @@ import pytest
 
 from neusis.cli import main
 from neusis.run_cli import COMPLETE
+from neusis.suites import get_suite
 
 SUITE = "smoke"
 #: Mean over the scenarios, in percent. Measured on 2026-12-24 (the Table I bench on `standard`, of which
@@ -47,7 +48,7 @@ def mean(rows: list[dict[str, str]], column: str) -> float:
 @pytest.mark.slow
 def test_every_mission_ran_to_its_end(bench: dict[str, list[dict[str, str]]]) -> None:
     for config in ("neusis", "baseline"):
-        assert [r["status"] in COMPLETE for r in bench[config]] == [True] * 4, bench[config]
+        assert [r["status"] in COMPLETE for r in bench[config]] == [True] * len(get_suite(SUITE).entries), bench[config]
         assert all(float(r["KOZ violations"]) == 0 for r in bench[config])
 
 
