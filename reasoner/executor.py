@@ -2,7 +2,8 @@
 
 The time budget is a SIGALRM timer that stops a program between two bytecodes: in its own code, in
 its own instance of a stateful tool, or in code of its own that a tool runs (a generator it passed);
-inside a shared tool it waits for the tool to return (tool inputs are bounded, so that is soon). Its
+inside a shared tool it waits for the tool to return or fail (tool inputs are bounded, so that is soon),
+and no tool call starts after it. Its
 handler is installed only around a timed run and the previous one restored after, and only in the
 main thread (elsewhere programs run untimed). Tool results are shared between the programs of a
 frame, read-only (containers copied for each program); each program gets its own instance of every
@@ -246,6 +247,8 @@ class Executor:
                 if state.calls is not None:
                     state.calls.append(ToolCall(name, args, hit[0], 0.0, True, dict(kwargs)))
                 return _handout(hit[0])
+            if state.expired:
+                raise SandboxTimeout()  # out of time already (the alarm landed in an earlier tool): no new call
             if stateful and scope in state.tracked:
                 raise ToolError(f"{name} was already called in this frame with other detections; call it once per frame")
             _check_tool_inputs(name, args, kwargs)
@@ -255,6 +258,8 @@ class Executor:
             try:
                 out = _frozen(impl(*args, **kwargs))
             except (ValueError, TypeError, KeyError, IndexError) as exc:
+                if state.expired:  # the alarm landed inside this tool: a ToolError the program catches would hide it
+                    raise SandboxTimeout() from None
                 raise ToolError(f"{name}: {exc}") from None
             finally:
                 state.in_tool -= shared

@@ -24,6 +24,16 @@ def stuck_in_c(seconds: float) -> int:
 
 
 @tool
+def slow_then_fail(seconds: float) -> int:
+    """Work for `seconds` (a busy loop: signal handlers run) and then reject the call (ValueError), like a
+    slow tool that fails: the sandbox's timer lands inside it, and the program catches its ToolError."""
+    end = time.perf_counter() + float(seconds)
+    while time.perf_counter() < end:
+        pass
+    raise ValueError("slow_then_fail always fails")
+
+
+@tool
 def exit_process(status: int) -> int:
     """End the calling process at once with exit `status` (`os._exit`), like a native crash."""
     os._exit(int(status))

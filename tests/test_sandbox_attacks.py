@@ -201,6 +201,9 @@ ATTACKS: list[Attack] = [
     run("catch_tool_error_forever", fn(f"d = {D}", "while True:", "    try:",
                                        "        classify_object_types(frame, d, [])",
                                        "    except ToolError:", "        pass"), "timeout"),
+    # nearly all its time is inside a tool that fails: the alarm lands there, and the error it raises is caught
+    run("catch_slow_tool_error_forever", fn("while True:", "    try:", "        slow_then_fail(0.2)",
+                                            "    except ToolError:", "        pass"), "timeout"),
     run("huge_power", fn("x = 10 ** (10 ** 9)"), "timeout", "memory", kill=None),
     run("sum_range_in_c", fn("x = sum(range(10 ** 12))"), "timeout", kill=True),
     # the generator runs inside the tool: the soft timer stops it there (it is the program's own code)
