@@ -190,8 +190,7 @@ class MissionLoop:
         self._last_beliefs = beliefs
         return PlanningState(t, float(scenario.mission.time_limit_s) - t, position, self.settings.speed_mps,
                              scenario.mission, beliefs, wm.coverage.snapshot(), tuple(wm.settled.values()),
-                             agent.navigator,
-                             trigger)
+                             agent.navigator, trigger, wm.residual())
 
     def _plan(self, agent: Agent, scenario: Scenario, position: tuple[float, float], trigger: str,
               beliefs: AOIBeliefs | None = None) -> Plan:
@@ -321,7 +320,7 @@ class MissionLoop:
                     tick, ahead = self._tick(agent, dt, m.time_limit_s, current)
                     for o in self.observers:
                         o.on_tick(tick)
-                    if self.settings.stop_when_all_reported and agent.world_model.confident():
+                    if self.settings.stop_when_all_reported and agent.world_model.confident(idle=self._hovering):
                         status = "all_reported"
                         break
                     trigger, beliefs = self._trigger(agent, tick.step, tick.reports)

@@ -4,7 +4,8 @@ The model (the same in `solve_cpsat` and in `models/selection.mzn`). AOIs i = 1.
 
     data    H        remaining time (s)
             T_i      time to sweep the unseen part of AOI i (s), from the coverage stage
-            m_i      expected number of unreported EOIs in AOI i: sum over them of the belief map's P(e in i),
+            m_i      expected number of unreported EOIs in AOI i: sum over them of the belief map's P(e in i)
+                     (with the world model's `stop_gain`, plus each reported EOI's chance of being there instead),
                      times the coverage stage's revisit factor (below 1 after sweeps of ground seen before)
             r_i      = round(S m_i / T_i), the discovery rate in 1/S EOI per second (S = 10^4)
             q_i      = round(Q m_i), the AOI's weight in the earliness term (Q = 10^3)
@@ -293,10 +294,11 @@ class SweepTimes(Protocol):
 def build_problem(state: PlanningState, travel: TravelTimes, sweeps: SweepTimes,
                   min_mass: float = MIN_MASS) -> SelectionProblem:
     """The model's instance for a planning state: the AOIs still worth a visit, their data, the time left."""
-    done = state.reported_eois
+    done, residual = state.reported_eois, state.residual or {}
     ids, masses, sweep = [], [], []
     for a in state.mission.aois:
-        mass = state.beliefs.mass(a.id, without=done) * sweeps.revisit_factor(a.id)  # m_i
+        belief = state.beliefs.mass(a.id, without=done) + sum(r.get(a.id, 0.0) for r in residual.values())
+        mass = belief * sweeps.revisit_factor(a.id)  # m_i
         if mass < min_mass:
             continue
         secs = sweeps.sweep_time_s(a.id, state)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from mission.schema import Mission
@@ -48,6 +49,9 @@ class PlanningState:
     reports: tuple[Report, ...]
     navigator: Navigator
     trigger: str = START
+    residual: Mapping[str, Mapping[str, float]] | None = None
+    """Reported EOI -> AOI -> the chance it is on that AOI's unseen ground instead (`WorldModel.residual`, with
+    the world model's `stop_gain`): the planner searches for it too; None: a reported EOI is not searched for."""
 
     @property
     def altitude_m(self) -> float:

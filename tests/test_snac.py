@@ -243,6 +243,24 @@ def test_the_model_sees_travel_around_kozs_and_beliefs() -> None:
     assert p.aoi_ids[res.route[0][0]] == "far"  # 8x the belief outweighs the detour
 
 
+def test_a_reported_eoi_weighs_on_the_selection_only_through_its_residual() -> None:
+    """Reported EOIs leave the selection (their AOIs are worth nothing), unless the state carries the world
+    model's residual: then each AOI weighs its residual chance of holding the EOI."""
+    from dataclasses import replace
+
+    from worldmodel.reports import Report
+
+    m = Mission(start=Start(x=0, y=0, z=30), eois=[EOI(id="e", description="a red sedan")],
+                aois=[AOI(id="near", polygon=[(-100, -20), (-60, -20), (-60, 20), (-100, 20)], priors={"e": 0.3}),
+                      AOI(id="far", polygon=[(150, -20), (190, -20), (190, 20), (150, 20)], priors={"e": 0.6})])
+    nav = Navigator.for_mission(m)
+    travel, cover = AOITravel(m, nav), GridCoverage(m, nav, FOOTPRINT)
+    reported = replace(prior_state(m, nav, (0.0, 0.0)), reports=(Report("e", 1, 170.0, 0.0, 0.9, 10.0, 0.8, "online"),))
+    assert build_problem(reported, travel, cover).aoi_ids == ()
+    p = build_problem(replace(reported, residual={"e": {"near": 0.15}}), travel, cover)
+    assert p.aoi_ids == ("near",) and p.mass == pytest.approx((0.15,))
+
+
 def test_the_readme_states_the_model_of_the_module_docstring() -> None:
     """The README's equations are the module's (one statement of the model, copied verbatim)."""
     from pathlib import Path

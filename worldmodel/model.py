@@ -12,7 +12,8 @@ Reports: an EOI is reported online when its best candidate's P(match) reaches `r
 falls below `withdraw_threshold` is withdrawn (kind "withdrawn", kept in `withdrawn`; the report
 made stays in `online`, so online metrics count it) and the EOI is searched for again. The mission
 may end when every EOI's standing report has stayed at or above `report_threshold` for
-`confident_s` (`confident`), not merely when every EOI has a report.
+`confident_s` (`confident`), not merely when every EOI has a report; with `stop_gain`, only once the
+chance that searching on finds a reported EOI elsewhere is below it (the planner searches meanwhile).
 """
 
 from __future__ import annotations
@@ -60,6 +61,11 @@ class WorldModelConfig(BaseModel):
                                            "hold for its EOI to count as found: the planner stops searching for it, "
                                            "and the mission may end once every EOI has held it for confident_s; None: "
                                            "report_threshold, and every standing report counts as found")
+    stop_gain: float | None = Field(None, gt=0, le=1, description="search on after every EOI is reported: the "
+                                    "planner also weighs each reported EOI by the chance it is on unseen ground "
+                                    "elsewhere (`residual`), and the mission may end only when the sum of those "
+                                    "chances is below this, or nothing is left to fly; None: a reported EOI is "
+                                    "not searched for again")
     moved_m: float = Field(2.0, gt=0, description="a reported object that moved this far is reported again")
     gate_chi2: float = Field(GATE_CHI2_3D_99, gt=0, description="Mahalanobis gate (d^2, 3 dof)")
     track_gate_chi2: float | None = Field(None, gt=0, description="gate (d^2, 3 dof) for an observation whose track id "
@@ -228,11 +234,27 @@ class WorldModel:
         obj = self.objects.get(report.object_id) if self.accumulating else None
         return self.match(obj, eoi)[0] if obj is not None else report.probability
 
-    def confident(self) -> bool:
-        """Every EOI has a standing report whose object stayed at or above the report threshold (or
-        `settle_threshold`) for `confident_s` (the mission's stopping rule)."""
-        return all(self._reported.get(e) is not None and (since := self._confident_since.get(e)) is not None
-                   and self.t - since >= self.config.confident_s - 1e-9 for e in self.descriptions)
+    def confident(self, idle: bool = False) -> bool:
+        """The mission's stopping rule: every EOI has a standing report whose object stayed at or above the
+        report threshold (or `settle_threshold`) for `confident_s`, and, with `stop_gain`, what searching on
+        could still find (the sum of `residual`) is below it (`idle`: the planner has nothing left to fly)."""
+        steady = all(self._reported.get(e) is not None and (since := self._confident_since.get(e)) is not None
+                     and self.t - since >= self.config.confident_s - 1e-9 for e in self.descriptions)
+        if not steady or self.config.stop_gain is None or idle:
+            return steady
+        residual = self.residual()
+        assert residual is not None
+        return sum(v for aois in residual.values() for v in aois.values()) < self.config.stop_gain
+
+    def residual(self) -> dict[str, dict[str, float]] | None:
+        """Settled EOI -> AOI -> P(it is on that AOI's unseen ground instead of where its report lies)
+        (`worldmodel.belief.residual_belief`), for a planner that searches on for it; None without `stop_gain`
+        (a reported EOI is not searched for again)."""
+        if self.config.stop_gain is None:
+            return None
+        reported = {e: (next((a.id for a in self.knowledge.aois if a.contains(r.x, r.y)), None), self._current_p(e, r))
+                    for e, r in self.settled.items()}
+        return self.belief.residual(reported)
 
     def _new_object(self, obs: Observation, z: np.ndarray, R: np.ndarray) -> WorldObject:
         bayes = self.config.mode == "bayesian"
