@@ -193,36 +193,32 @@ def test_belief_map_equations_against_hand_computed_values() -> None:
 
 
 def test_residual_belief_against_hand_computed_values() -> None:
-    """R_e,a = (1 - P_e) prior_a (1 - f_a) / (sum over the other AOIs of prior_a (1 - p_d f_a) + rest)."""
+    """R_e,a = (1 - P_e) prior_a (1 - f_a) / (sum_a prior_a (1 - p_d f_a) + rest)."""
     k = knowledge()
     cov = CoverageMap(k.half_size_m, cell_m=2.0)
     xs, ys = cov.centres()
     cov.seen[(xs < -20) & (xs > -40) & (ys < -1) & (ys > -40)] = True  # the western half of AOI b
     bm = BeliefMap(k, cov, p_detect=0.8, false_match=0.05)
-    assert bm.covered_fraction()["b"] == pytest.approx(0.5, abs=0.03)
     fb = bm.covered_fraction()["b"]
-    r = bm.residual({"e1": ("a", 0.8)})
-    assert set(r["e1"]) == {"b"}  # never the AOI the report lies in
-    assert r["e1"]["b"] == pytest.approx(0.2 * 0.3 * (1 - fb) / (0.3 * (1 - 0.8 * fb) + 0.1))
-    assert bm.residual({"e1": ("a", 1.0)})["e1"]["b"] == 0.0  # a report that is surely right leaves nothing
-    outside = bm.residual({"e1": (None, 0.8)})["e1"]  # a report outside every AOI: all of them may hold the EOI
-    assert set(outside) == {"a", "b"} and sum(outside.values()) <= 0.2 + 1e-12
+    assert fb == pytest.approx(0.5, abs=0.03) and bm.covered_fraction()["a"] == 0.0
+    r = bm.residual({"e1": 0.8})["e1"]
+    z = 0.6 + 0.3 * (1 - 0.8 * fb) + 0.1
+    assert r["a"] == pytest.approx(0.2 * 0.6 / z) and r["b"] == pytest.approx(0.2 * 0.3 * (1 - fb) / z)
+    assert bm.residual({"e1": 1.0})["e1"] == {"a": 0.0, "b": 0.0}  # a report that is surely right leaves nothing
 
 
-@given(st.lists(st.tuples(st.floats(0, 1), st.floats(0, 1)), min_size=1, max_size=5), st.floats(0, 1),
-       st.integers(-1, 4))
-def test_residual_belief_is_a_share_of_the_chance_the_report_is_wrong(aois, p, where) -> None:
-    """Each R_e,a >= 0, and their sum is at most 1 - P_e (the rest of the belief: outside, or seen and missed)."""
+@given(st.lists(st.tuples(st.floats(0, 1), st.floats(0, 1)), min_size=1, max_size=5), st.floats(0, 1))
+def test_residual_belief_is_a_share_of_the_chance_the_report_is_wrong(aois, p) -> None:
+    """Each R_e,a >= 0, and their sum is at most 1 - P_e (the rest: outside every AOI, or seen and missed)."""
     from types import SimpleNamespace
 
     from worldmodel.belief import residual_belief
 
-    total = sum(prior for prior, _ in aois) or 1.0
-    areas = [SimpleNamespace(id=f"a{i}", priors={"e": prior / max(total, 1.0)}) for i, (prior, _) in enumerate(aois)]
+    total = max(sum(prior for prior, _ in aois), 1.0)
+    areas = [SimpleNamespace(id=f"a{i}", priors={"e": prior / total}) for i, (prior, _) in enumerate(aois)]
     covered = {f"a{i}": f for i, (_, f) in enumerate(aois)}
-    report_aoi = f"a{where}" if 0 <= where < len(aois) else None
-    r = residual_belief(areas, covered, {"e": (report_aoi, p)})["e"]
-    assert report_aoi not in r and all(v >= 0 for v in r.values())
+    r = residual_belief(areas, covered, {"e": p})["e"]
+    assert set(r) == set(covered) and all(v >= 0 for v in r.values())
     assert sum(r.values()) <= (1 - p) + 1e-9
 
 
@@ -392,8 +388,8 @@ def test_a_report_below_the_settle_threshold_stands_but_does_not_count_as_found(
 
 
 def test_with_stop_gain_the_mission_searches_on_while_the_report_may_be_wrong() -> None:
-    """A report at P 0.7-0.9 in AOI a leaves (1 - P) of the EOI for AOI b, unseen: the mission goes on (unless the
-    planner has nothing left to fly) until more looks make the report surer than `stop_gain` allows."""
+    """A report at P 0.7-0.9 leaves (1 - P) of the EOI for the unseen ground of AOIs a and b: the mission goes on
+    (unless the planner has nothing left to fly) until more looks make the report surer than `stop_gain` allows."""
     config = WorldModelConfig(report_threshold=0.7, confident_s=0.0, stop_gain=0.02)
     wm = WorldModel(scenario().mission, knowledge(), config)
     wm.update(frame(1, obs(1, point(20, 20), RED, SUV)))
@@ -401,15 +397,15 @@ def test_with_stop_gain_the_mission_searches_on_while_the_report_may_be_wrong() 
     [o] = wm.objects.values()
     p = wm.match(o, "e1")[0]
     residual = wm.residual()
-    assert residual is not None and set(residual) == {"e1"} and set(residual["e1"]) == {"b"}
-    assert residual["e1"]["b"] == pytest.approx((1 - p) * 0.3 / (0.3 + 0.1))  # nothing seen yet
+    assert residual is not None and set(residual) == {"e1"}
+    assert residual["e1"] == pytest.approx({"a": (1 - p) * 0.6, "b": (1 - p) * 0.3})  # nothing seen yet
     assert wm.standing == {"e1": made} and not wm.confident() and wm.confident(idle=True)
     k = 3
     while not wm.confident():  # more looks at the red SUV: P(match) rises, the chance it is elsewhere falls
         wm.update(frame(k, obs(k, point(20, 20), RED, SUV)))
         k += 1
         assert k < 60
-    assert (1 - wm.match(o, "e1")[0]) * 0.75 < 0.02
+    assert (1 - wm.match(o, "e1")[0]) * 0.9 < 0.02
     plain = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, confident_s=0.0))
     plain.update(frame(1, obs(1, point(20, 20), RED, SUV)))
     plain.update(frame(2, obs(2, point(20, 20), RED, SUV)))

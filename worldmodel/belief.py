@@ -129,7 +129,7 @@ class BeliefMap:
         f = self.covered_fraction()
         return AOIBeliefs(t, aoi_posterior(self.world.aois, f, best_match, self.p_detect, self.false_match), f)
 
-    def residual(self, reported: Mapping[str, tuple[str | None, float]]) -> dict[str, dict[str, float]]:
+    def residual(self, reported: Mapping[str, float]) -> dict[str, dict[str, float]]:
         """`residual_belief` for the reported EOIs on this map's priors and coverage."""
         return residual_belief(self.world.aois, self.covered_fraction(), reported, self.p_detect)
 
@@ -163,22 +163,22 @@ def aoi_posterior(aois: Sequence[_AOIPriors], covered: Mapping[str, float],
     return out
 
 
-def residual_belief(aois: Sequence[_AOIPriors], covered: Mapping[str, float],
-                    reported: Mapping[str, tuple[str | None, float]], p_detect: float = 0.8) -> dict[str, dict[str, float]]:
-    """eoi -> aoi -> P(a reported EOI is on the unseen ground of that AOI instead), for `reported`: EOI e -> (the
-    AOI its report lies in, None outside every AOI; P_e, the report's P(match) now). With r_e that AOI,
+def residual_belief(aois: Sequence[_AOIPriors], covered: Mapping[str, float], reported: Mapping[str, float],
+                    p_detect: float = 0.8) -> dict[str, dict[str, float]]:
+    """eoi -> aoi -> P(a reported EOI is on the unseen ground of that AOI instead of where it was reported), for
+    `reported`: EOI e -> P_e, its report's P(match) now:
 
-        R_e,a = (1 - P_e) prior_a (1 - f_a) / (sum_{a' != r_e} prior_a' (1 - p_d f_a') + rest_e),   a != r_e
+        R_e,a = (1 - P_e) prior_a (1 - f_a) / (sum_a' prior_a' (1 - p_d f_a') + rest_e)
 
-    the chance the report is wrong times where the EOI is then, given that the looks elsewhere found nothing."""
+    the chance the report is wrong times where the EOI is then, given that the looks so far found nothing
+    else (the reported AOI included: the EOI may be another car in it)."""
     out: dict[str, dict[str, float]] = {}
-    for e, (where, p) in reported.items():
+    for e, p in reported.items():
         prior = {a.id: a.priors.get(e, 0.0) for a in aois}
         rest = max(0.0, 1.0 - sum(prior.values()))
-        others = [a for a in prior if a != where]
-        z = sum(prior[a] * (1 - p_detect * covered[a]) for a in others) + rest
+        z = sum(prior[a] * (1 - p_detect * covered[a]) for a in prior) + rest
         wrong = min(1.0, max(0.0, 1.0 - p))
-        out[e] = {a: (wrong * prior[a] * (1 - covered[a]) / z if z > 0 else 0.0) for a in others}
+        out[e] = {a: (wrong * prior[a] * (1 - covered[a]) / z if z > 0 else 0.0) for a in prior}
     return out
 
 

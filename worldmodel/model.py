@@ -63,7 +63,7 @@ class WorldModelConfig(BaseModel):
                                            "report_threshold, and every standing report counts as found")
     stop_gain: float | None = Field(None, gt=0, le=1, description="search on after every EOI is reported: the "
                                     "planner also weighs each reported EOI by the chance it is on unseen ground "
-                                    "elsewhere (`residual`), and the mission may end only when the sum of those "
+                                    "instead (`residual`), and the mission may end only when the sum of those "
                                     "chances is below this, or nothing is left to fly; None: a reported EOI is "
                                     "not searched for again")
     moved_m: float = Field(2.0, gt=0, description="a reported object that moved this far is reported again")
@@ -252,9 +252,7 @@ class WorldModel:
         (a reported EOI is not searched for again)."""
         if self.config.stop_gain is None:
             return None
-        reported = {e: (next((a.id for a in self.knowledge.aois if a.contains(r.x, r.y)), None), self._current_p(e, r))
-                    for e, r in self.settled.items()}
-        return self.belief.residual(reported)
+        return self.belief.residual({e: self._current_p(e, r) for e, r in self.settled.items()})
 
     def _new_object(self, obs: Observation, z: np.ndarray, R: np.ndarray) -> WorldObject:
         bayes = self.config.mode == "bayesian"
