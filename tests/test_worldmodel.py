@@ -337,14 +337,16 @@ def test_a_report_the_model_stops_believing_is_withdrawn_and_the_eoi_is_searched
 
 
 def test_the_mission_is_confident_only_after_the_report_held_for_confident_s() -> None:
-    wm = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, confident_s=2.0))
+    wm = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, confident_s=2.0,
+                                                                      stop_gain=None))
     wm.update(frame(1, obs(1, point(20, 20), RED, SUV)))
     assert wm.update(frame(2, obs(2, point(20, 20), RED, SUV))) and not wm.confident()  # reported at t=1.0
     for k in range(3, 8):  # t = 1.5 .. 3.5: no new evidence, the belief holds
         wm.update(frame(k))
         assert wm.confident() == (0.5 * k - 1.0 >= 2.0)
     assert wm.confident()
-    instant = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, confident_s=0.0))
+    instant = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, confident_s=0.0,
+                                                                           stop_gain=None))
     instant.update(frame(1, obs(1, point(20, 20), RED, SUV)))
     instant.update(frame(2, obs(2, point(20, 20), RED, SUV)))
     assert instant.confident()  # 0 s: the old rule, every EOI has a report
@@ -366,7 +368,7 @@ def test_doubt_below_the_report_threshold_restarts_the_confidence_clock() -> Non
 
 
 def test_a_report_below_the_settle_threshold_stands_but_does_not_count_as_found() -> None:
-    config = WorldModelConfig(report_threshold=0.7, settle_threshold=0.95, confident_s=0.0)
+    config = WorldModelConfig(report_threshold=0.7, settle_threshold=0.95, confident_s=0.0, stop_gain=None)
     wm = WorldModel(scenario().mission, knowledge(), config)
     wm.update(frame(1, obs(1, point(20, 20), RED, SUV)))
     [made] = wm.update(frame(2, obs(2, point(20, 20), RED, SUV)))
@@ -379,7 +381,8 @@ def test_a_report_below_the_settle_threshold_stands_but_does_not_count_as_found(
         k += 1
         assert k < 40
     assert set(wm.settled) == {"e1"} and wm.confident()
-    plain = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, confident_s=0.0))
+    plain = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, confident_s=0.0,
+                                                                         stop_gain=None))
     plain.update(frame(1, obs(1, point(20, 20), RED, SUV)))
     plain.update(frame(2, obs(2, point(20, 20), RED, SUV)))
     assert plain.settled == plain.standing and plain.confident()  # unset: every standing report counts
@@ -406,10 +409,11 @@ def test_with_stop_gain_the_mission_searches_on_while_the_report_may_be_wrong() 
         k += 1
         assert k < 60
     assert (1 - wm.match(o, "e1")[0]) * 0.9 < 0.02
-    plain = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, confident_s=0.0))
+    plain = WorldModel(scenario().mission, knowledge(), WorldModelConfig(report_threshold=0.7, confident_s=0.0,
+                                                                         stop_gain=None))
     plain.update(frame(1, obs(1, point(20, 20), RED, SUV)))
     plain.update(frame(2, obs(2, point(20, 20), RED, SUV)))
-    assert plain.residual() is None and plain.confident()  # unset: a report ends the search for its EOI
+    assert plain.residual() is None and plain.confident()  # None: a report ends the search for its EOI
 
 
 @pytest.mark.parametrize("mode", ["none", "reasoning"])

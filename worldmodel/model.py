@@ -61,11 +61,12 @@ class WorldModelConfig(BaseModel):
                                            "hold for its EOI to count as found: the planner stops searching for it, "
                                            "and the mission may end once every EOI has held it for confident_s; None: "
                                            "report_threshold, and every standing report counts as found")
-    stop_gain: float | None = Field(None, gt=0, le=1, description="search on after every EOI is reported: the "
+    stop_gain: float | None = Field(0.03, gt=0, le=1, description="search on after every EOI is reported: the "
                                     "planner also weighs each reported EOI by the chance it is on unseen ground "
                                     "instead (`residual`), and the mission may end only when the sum of those "
-                                    "chances is below this, or nothing is left to fly; None: a reported EOI is "
-                                    "not searched for again")
+                                    "chances is below this, or nothing is left to fly (0.03, from the sweep on "
+                                    "training scenarios: benchmarks/results/stop-gain-sweep-2026-12-24/); None "
+                                    "(JSON null): a reported EOI is not searched for again, the rule before")
     moved_m: float = Field(2.0, gt=0, description="a reported object that moved this far is reported again")
     gate_chi2: float = Field(GATE_CHI2_3D_99, gt=0, description="Mahalanobis gate (d^2, 3 dof)")
     track_gate_chi2: float | None = Field(None, gt=0, description="gate (d^2, 3 dof) for an observation whose track id "
