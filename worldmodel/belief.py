@@ -143,6 +143,12 @@ class _AOIPriors(Protocol):
     priors: Mapping[str, float]
 
 
+def _priors(aois: Sequence[_AOIPriors], eoi: str) -> tuple[dict[str, float], float]:
+    """An EOI's prior per AOI, and the rest (1 - their sum, at least 0): its prior of being elsewhere."""
+    prior = {a.id: a.priors.get(eoi, 0.0) for a in aois}
+    return prior, max(0.0, 1.0 - sum(prior.values()))
+
+
 def aoi_posterior(aois: Sequence[_AOIPriors], covered: Mapping[str, float],
                   best_match: Mapping[str, Mapping[str, float]], p_detect: float = 0.8,
                   false_match: float = 0.05) -> dict[str, dict[str, float]]:
@@ -151,8 +157,7 @@ def aoi_posterior(aois: Sequence[_AOIPriors], covered: Mapping[str, float],
     eois = sorted({e for a in aois for e in a.priors})
     out: dict[str, dict[str, float]] = {}
     for e in eois:
-        prior = {a.id: a.priors.get(e, 0.0) for a in aois}
-        rest = max(0.0, 1.0 - sum(prior.values()))
+        prior, rest = _priors(aois, e)
         weights = {}
         for a in aois:
             m = float(best_match.get(e, {}).get(a.id, 0.0))
@@ -174,8 +179,7 @@ def residual_belief(aois: Sequence[_AOIPriors], covered: Mapping[str, float], re
     else (the reported AOI included: the EOI may be another car in it)."""
     out: dict[str, dict[str, float]] = {}
     for e, p in reported.items():
-        prior = {a.id: a.priors.get(e, 0.0) for a in aois}
-        rest = max(0.0, 1.0 - sum(prior.values()))
+        prior, rest = _priors(aois, e)
         z = sum(prior[a] * (1 - p_detect * covered[a]) for a in prior) + rest
         wrong = min(1.0, max(0.0, 1.0 - p))
         out[e] = {a: (wrong * prior[a] * (1 - covered[a]) / z if z > 0 else 0.0) for a in prior}

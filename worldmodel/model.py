@@ -243,16 +243,15 @@ class WorldModel:
                      and self.t - since >= self.config.confident_s - 1e-9 for e in self.descriptions)
         if not steady or self.config.stop_gain is None or idle:
             return steady
-        residual = self.residual()
-        assert residual is not None
-        return sum(v for aois in residual.values() for v in aois.values()) < self.config.stop_gain
+        return sum(v for aois in self._residual().values() for v in aois.values()) < self.config.stop_gain
 
     def residual(self) -> dict[str, dict[str, float]] | None:
         """Settled EOI -> AOI -> P(it is on that AOI's unseen ground instead of where its report lies)
         (`worldmodel.belief.residual_belief`), for a planner that searches on for it; None without `stop_gain`
         (a reported EOI is not searched for again)."""
-        if self.config.stop_gain is None:
-            return None
+        return None if self.config.stop_gain is None else self._residual()
+
+    def _residual(self) -> dict[str, dict[str, float]]:
         return self.belief.residual({e: self._current_p(e, r) for e, r in self.settled.items()})
 
     def _new_object(self, obs: Observation, z: np.ndarray, R: np.ndarray) -> WorldObject:
