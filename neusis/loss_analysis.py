@@ -17,8 +17,10 @@ The stage of an EOI (`loss_stage`) is the first of these that failed, in pipelin
   not detected          in view, but no observation's box ever held it
   misclassified         detected, but the object's (else the observations') most probable colour or type is
                         not the car's: the attribute is named
-  mislocalised          detected, but no object lies within the scoring radius: by how much (median m)
-  below threshold       an object stands for the car, but its P(match) stayed below the report threshold
+  mislocalised          detected, but no object lies within the scoring radius (without world objects, as in
+                        the rows without a world model: the looks' median distance is beyond it): by how much
+  below threshold       an object stands for the car (without world objects: a look within the radius), but
+                        its P(match) stayed below the report threshold
   reported too late     its P(match) reached the threshold, but the mission ended before the report rule made
                         the report (minimum observations, or no time left)
   reported wrongly      the car's object was good, yet the final report chose another car (a distractor)
@@ -62,6 +64,8 @@ class EOITrace:
     colours: dict[str, int] = field(default_factory=dict)
     types: dict[str, int] = field(default_factory=dict)
     position_errors_m: list[float] = field(default_factory=list)
+    looks_peak_p_match: float | None = None
+    """The highest P(match) for the EOI of any look at the car (its observation's own, before any world model)."""
     object_id: int | None = None
     object_distance_m: float | None = None
     object_observations: int = 0
@@ -138,13 +142,20 @@ def _first_failure(trace: EOITrace, report_threshold: float, holds: Any) -> Stag
         return Stage("misclassified", "; ".join(wrong))
     if trace.object_id is None:
         err = statistics.median(trace.position_errors_m) if trace.position_errors_m else math.nan
-        return Stage("mislocalised", f"observations {err:.1f} m from the car (median)")
-    p = trace.object_p_match if trace.object_p_match is not None else 0.0
-    peak = trace.object_peak_p_match if trace.object_peak_p_match is not None else p
+        if trace.looks_peak_p_match is None or not err <= MATCH_RADIUS_M:
+            return Stage("mislocalised", f"observations {err:.1f} m from the car (median)")
+        # no world objects (mode "none"), looks on the car: judged by the looks' own P(match)
+        p = peak = trace.looks_peak_p_match
+    else:
+        p = trace.object_p_match if trace.object_p_match is not None else 0.0
+        peak = trace.object_peak_p_match if trace.object_peak_p_match is not None else p
     if peak < report_threshold:
         return Stage("below threshold", f"P(match) {p:.2f}, at most {peak:.2f} < {report_threshold:g}")
-    if trace.report_object_id is None:
+    if trace.report_object_id is None and (trace.object_id is not None or trace.report_distance_m is None):
         return Stage("reported too late", f"P(match) {peak:.2f} reached, no report by the end")
+    if trace.object_id is None:
+        return Stage("reported wrongly", f"a look on the car reached P(match) {peak:.2f}; the report lies "
+                                         f"{trace.report_distance_m:.0f} m away")
     if trace.report_object_id != trace.object_id:
         where = f"{trace.report_distance_m:.0f} m away" if trace.report_distance_m is not None else "elsewhere"
         return Stage("reported wrongly", f"object {trace.report_object_id} {where} chosen over the car's object "

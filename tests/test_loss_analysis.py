@@ -34,6 +34,12 @@ def _with(**changes) -> EOITrace:
     (_with(object_colour=None, object_type=None, colours={"red": 1, "orange": 4}, types={"sedan": 5}),
      "misclassified", "colour orange, is red; type sedan, is suv"),
     (_with(object_id=None, position_errors_m=[7.0, 8.0, 9.5]), "mislocalised", "8.0 m from the car"),
+    # no world objects (a row without a world model): looks on the car are judged by their own P(match)
+    (_with(object_id=None, position_errors_m=[7.0, 8.0, 9.5], looks_peak_p_match=0.9), "mislocalised", "8.0 m"),
+    (_with(object_id=None, looks_peak_p_match=0.5), "below threshold", "at most 0.50 < 0.7"),
+    (_with(object_id=None, looks_peak_p_match=0.9, report_object_id=8, report_distance_m=41.0), "reported wrongly",
+     "a look on the car reached P(match) 0.90; the report lies 41 m away"),
+    (_with(object_id=None, looks_peak_p_match=0.9), "reported too late", "P(match) 0.90 reached"),
     (_with(object_p_match=0.4, object_peak_p_match=0.55), "below threshold", "P(match) 0.40, at most 0.55 < 0.7"),
     (_with(), "reported too late", "P(match) 0.95 reached"),
     (_with(report_object_id=8, report_distance_m=41.0), "reported wrongly", "object 8 41 m away"),
@@ -78,6 +84,7 @@ def test_a_car_on_the_first_leg_is_in_view_detected_and_found(tmp_path: Path, ca
     assert doc["format"] == "neusis-eois/1" and e["car"] == "red1" and e["frames_in_view"] > 0
     assert e["frames_detected"] > 0 and e["colours"].get("red", 0) > 0 and min(e["position_errors_m"]) < 2.0
     assert metrics["found"]["e"] and e["stage"] == "found"
+    assert e["looks_peak_p_match"] is not None and e["looks_peak_p_match"] >= 0.7  # the look that was reported
     assert any(hit and p >= 0.7 for p, hit in doc["calibration"]), "the found car's object is a true, confident pair"
     assert main(["explain", str(out), "--eoi", "e"]) == 0
     text = capsys.readouterr().out

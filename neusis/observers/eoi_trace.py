@@ -96,7 +96,11 @@ class EOITraceObserver(LoopObserver):
                     top = top_label(labels)
                     if top is not None:
                         votes[top] = votes.get(top, 0) + 1
-                trace.position_errors_m.append(round(float(np.linalg.norm(o.point.xyz - c)), 2))
+                err = float(np.linalg.norm(o.point.xyz - c))
+                trace.position_errors_m.append(round(err, 2))
+                if err <= MATCH_RADIUS_M and eoi in o.matches:  # a look on the car, as a report would score it
+                    p = round(float(o.matches[eoi]), 4)
+                    trace.looks_peak_p_match = max(p, trace.looks_peak_p_match or 0.0)
         wm = tick.world_model
         objects = list(wm.objects.values())
         if not objects:
