@@ -151,7 +151,8 @@ def _first_failure(trace: EOITrace, report_threshold: float, holds: Any) -> Stag
         peak = trace.object_peak_p_match if trace.object_peak_p_match is not None else p
     if peak < report_threshold:
         return Stage("below threshold", f"P(match) {p:.2f}, at most {peak:.2f} < {report_threshold:g}")
-    if trace.report_object_id is None and (trace.object_id is not None or trace.report_distance_m is None):
+    # a final report at all: without world objects, a report anywhere; with them, one on some object
+    if (trace.report_distance_m if trace.object_id is None else trace.report_object_id) is None:
         return Stage("reported too late", f"P(match) {peak:.2f} reached, no report by the end")
     if trace.object_id is None:
         return Stage("reported wrongly", f"a look on the car reached P(match) {peak:.2f}; the report lies "
