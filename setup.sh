@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Create the virtual environment .venv/ in this repository and install NEUSIS into it.
 #   ./setup.sh          the toolkit (CPU build of torch)
-#   ./setup.sh --dev    the toolkit plus the test tools (pytest, hypothesis; Debian's minizinc when root)
+#   ./setup.sh --dev    the toolkit plus the test tools (pytest, hypothesis; the airsim, distributed and rerun extras;
+#                       Debian's minizinc when root)
 # Set NEUSIS_TORCH to choose another torch requirement (default: torch==2.13.0, the CPU build that
 # pip finds among this machine's local wheels; elsewhere point pip at PyTorch's CPU wheel index).
 set -euo pipefail

@@ -6,17 +6,16 @@ import argparse
 import csv
 import io
 import json
-import subprocess
 import sys
 import time
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 from mission import EVALUATION_SEEDS, GeneratorRequest, ScenarioError, atomic_write_text, generate_scenario, load_scenario
 
 from .arguments import TIMES_OF_DAY, WEATHERS, parse_seeds
+from .bench_backends import BackendError, RunJob, make_backend
 from .bench_stats import METRICS, bound_table, columns, fmt_mean, mean_ci, paired_table
 from .provenance import collect
 from .reason_cli import add_llm_options, llm_settings
@@ -75,6 +74,9 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:
                                                       "(default neusis)")
     add_llm_options(p, default=None)
     p.add_argument("--cache-dir", help="program cache folder (else $NEUSIS_CACHE_DIR, else cache/)")
+    p.add_argument("--rerun", metavar="FILE.rrd", help="also log the mission to a Rerun recording (frames, boxes, "
+                   "depth, pose, trajectory, observations, reports, belief map, plan) for the Rerun viewer; needs "
+                   "the `rerun` extra")
     p.add_argument("--record-frames", metavar="DATASET",
                    help="also record every frame the agent sees (RGB, depth, poses, time; segmentation and truth "
                         "when the world has them) as a dataset folder, for `neusis replay`")
@@ -110,7 +112,14 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--table", type=int, choices=sorted(TABLES), help="the rows of one of the paper's tables (1-4) as "
                    "the configurations; results.md shows them beside the paper's numbers")
     b.add_argument("--out", required=True)
-    b.add_argument("--workers", type=int, default=1)
+    b.add_argument("--workers", type=int, default=1, help="runs at a time (local backend), or the CPUs of the local Ray "
+                   "instance that --backend ray starts without --address (default 1)")
+    b.add_argument("--backend", default="local", help="where the runs fly: `local` processes (default), `ray` tasks "
+                   "on a Ray cluster (the `distributed` extra), or a backend of --backend-modules")
+    b.add_argument("--backend-modules", type=lambda v: [m.strip() for m in v.split(",") if m.strip()], default=[],
+                   help="comma list of modules with more backends (`neusis.bench_backends.bench_backend`)")
+    b.add_argument("--address", help="with --backend ray: the cluster to join (`auto`, HOST:PORT or ray://HOST:PORT); "
+                   "default: start a local Ray instance")
     b.add_argument("--timeout", type=float, default=900.0, help="seconds per run before it is killed")
     b.add_argument("--cache-dir")
     b.set_defaults(func=cmd_bench)
@@ -145,6 +154,16 @@ def cmd_run(args: argparse.Namespace) -> int:
             env.close()
             print(f"neusis: error: {exc}", file=sys.stderr)
             return 2
+    if args.rerun:
+        from .observers.rerun_recording import RerunRecorder, RerunUnavailable
+
+        try:
+            observers.append(RerunRecorder(Path(args.rerun)))
+        except (RerunUnavailable, ValueError, OSError) as exc:
+            if env is not None:
+                env.close()
+            print(f"neusis: error: {exc}", file=sys.stderr)
+            return 2
     runner = MissionRunner(scenario, config, out, args.cache_dir, progress=None if args.quiet or args.json else sys.stderr,
                            env=env, extra_observers=observers)
     try:
@@ -177,6 +196,16 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if dataset.end is None:
         print(f"neusis: warning: {args.dataset} has no {END}: the recording was cut short after "
               f"{len(dataset)} frames", file=sys.stderr)
+    if args.rerun:
+        from .observers.rerun_recording import RerunRecorder, RerunUnavailable
+
+        try:
+            observers.append(RerunRecorder(Path(args.rerun)))
+        except (RerunUnavailable, ValueError, OSError) as exc:
+            if env is not None:
+                env.close()
+            print(f"neusis: error: {exc}", file=sys.stderr)
+            return 2
     runner = MissionRunner(scenario, config, out, args.cache_dir, progress=None if args.quiet or args.json else sys.stderr,
                            env=replay_environment(dataset))
     return _summary(args, runner, runner.run(), out)
@@ -223,47 +252,6 @@ def finished_metrics(run_dir: Path) -> dict[str, Any] | None:
     return m if m.get("status") in COMPLETE else None
 
 
-#: Seconds a run that overran its timeout may take to end after SIGTERM (it needs about 2) before it is killed.
-BENCH_STOP_WAIT_S = 30.0
-
-
-def bench_log(run_dir: Path) -> Path:
-    """A bench run's console log: beside its run directory, which each attempt starts empty."""
-    return run_dir.parent / f"{run_dir.name}.log"
-
-
-def _one(cmd: list[str], run_dir: Path, timeout: float) -> dict[str, Any]:
-    """Run `cmd` (a `neusis run --out run_dir`) in an emptied run directory and read the metrics it wrote."""
-    from .runner import RunDirError, prepare_run_dir
-
-    t0 = time.perf_counter()
-    (run_dir / "bench.log").unlink(missing_ok=True)  # where earlier versions kept the log
-    try:
-        prepare_run_dir(run_dir, force=True)  # an unfinished attempt's files must never stand in for this one's
-    except RunDirError as exc:
-        return {"status": "crash", "returncode": None, "error": str(exc), "wall_s": time.perf_counter() - t0}
-    metrics_path = run_dir / "metrics.json"
-    rc: int | str
-    with open(bench_log(run_dir), "w") as log:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
-        try:
-            rc = proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            proc.terminate()  # SIGTERM: the runner writes its final files (exit 143)
-            try:
-                proc.wait(BENCH_STOP_WAIT_S)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-            rc = "timeout"
-    if metrics_path.is_file():
-        m = json.loads(metrics_path.read_text())
-        if rc == "timeout":
-            m["status"] = "timeout"
-        return m
-    return {"status": "crash" if rc != "timeout" else "timeout", "returncode": rc, "wall_s": time.perf_counter() - t0}
-
-
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.table is not None and args.configs is not None:
         print("neusis: error: --table gives the configurations (its rows' presets): leave out --configs", file=sys.stderr)
@@ -277,7 +265,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"neusis: error: {exc}", file=sys.stderr)
         return 2
-    jobs: list[tuple[str, str, list[str]]] = []  # (scenario label, config, source args)
+    try:
+        backend = make_backend(args.backend, args.workers, args.address, args.backend_modules)
+    except BackendError as exc:
+        print(f"neusis: error: {exc}", file=sys.stderr)
+        return 2
+    jobs: list[RunJob] = []
     suite = None
     if args.suite:
         try:
@@ -310,39 +303,41 @@ def cmd_bench(args: argparse.Namespace) -> int:
                       f"seed or two configurations with the same name)", file=sys.stderr)
                 return 2
             seen.add(where)
-            jobs.append((label, c, src))
-    exe = [sys.executable, "-m", "neusis.cli"]
+            jobs.append(RunJob(c, label, tuple(src), out / "runs" / where[0] / label, args.timeout, args.cache_dir))
 
-    def work(job: tuple[str, str, list[str]]) -> dict[str, Any]:
-        label, c, src = job
-        run_dir = out / "runs" / Path(c).stem / label
-        m = finished_metrics(run_dir)
-        if m is not None:
-            return {**m, **(read_eois(run_dir) or {}), "scenario": label, "config_name": c, "resumed": True}
-        cmd = [*exe, "run", *src, "--config", c, "--out", str(run_dir), "--quiet"]
-        if args.cache_dir:
-            cmd += ["--cache-dir", args.cache_dir]
-        m = _one(cmd, run_dir, args.timeout)
-        print(f"bench: {c} on {label}: {m.get('status')} (success {m.get('success_rate', float('nan')):.2f}, "
-              f"{m.get('wall_s', 0):.0f} s)", file=sys.stderr, flush=True)
-        return {**m, **(read_eois(run_dir) or {}), "scenario": label, "config_name": c}
+    results: list[dict[str, Any] | None] = [None] * len(jobs)
+    todo = []
+    for k, job in enumerate(jobs):
+        m = finished_metrics(job.run_dir)
+        if m is None:
+            todo.append(k)
+        else:
+            results[k] = {**m, **(read_eois(job.run_dir) or {}), "scenario": job.label, "config_name": job.config,
+                          "resumed": True}
+
+    def done(i: int, m: dict[str, Any]) -> None:
+        job = jobs[todo[i]]
+        print(f"bench: {job.config} on {job.label}: {m.get('status')} (success "
+              f"{m.get('success_rate', float('nan')):.2f}, {m.get('wall_s', 0):.0f} s)", file=sys.stderr, flush=True)
+        results[todo[i]] = {**m, **(read_eois(job.run_dir) or {}), "scenario": job.label, "config_name": job.config}
 
     t0 = time.perf_counter()
-    pool = ThreadPoolExecutor(max(1, args.workers))
-    futures = [pool.submit(work, j) for j in jobs]
     try:
-        results = [f.result() for f in futures]
+        backend.run([jobs[k] for k in todo], done)
     except KeyboardInterrupt:
-        pool.shutdown(wait=True, cancel_futures=True)  # running children got the signal too and end cleanly
-        results = [f.result() for f in futures if f.done() and not f.cancelled() and f.exception() is None]
-        write_bench(results, configs, out, suite, paper)
-        print(f"bench: interrupted after {len(results)} of {len(jobs)} runs; rerun the same command to resume",
+        finished = [r for r in results if r is not None]
+        write_bench(finished, configs, out, suite, paper)
+        print(f"bench: interrupted after {len(finished)} of {len(jobs)} runs; rerun the same command to resume",
               file=sys.stderr)
         return 130
-    pool.shutdown()
-    write_bench(results, configs, out, suite, paper)
+    except BackendError as exc:
+        print(f"neusis: error: {exc}", file=sys.stderr)
+        return 2
+    finished = [r for r in results if r is not None]
+    write_bench(finished, configs, out, suite, paper)
     print((out / "results.md").read_text())
-    print(f"bench: {len(results)} runs in {time.perf_counter() - t0:.0f} s; {out / 'results.csv'}, {out / 'results.md'}")
+    print(f"bench: {len(finished)} runs in {time.perf_counter() - t0:.0f} s ({backend.name} backend); "
+          f"{out / 'results.csv'}, {out / 'results.md'}")
     return 0
 
 
