@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 from neusis.arguments import parse_seeds
-from neusis.run_cli import finished_metrics
+from neusis.bench_runs import finished_metrics
 
 ROOT = Path(__file__).resolve().parent.parent
 

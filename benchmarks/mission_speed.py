@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from neusis.provenance import recorded
-from neusis.run_cli import COMPLETE
+from neusis.bench_runs import COMPLETE
 
 
 def runs(bench: Path, prefix: str = "") -> dict[str, list[dict[str, Any]]]:

@@ -16,6 +16,7 @@ from mission import EVALUATION_SEEDS, GeneratorRequest, ScenarioError, atomic_wr
 
 from .arguments import TIMES_OF_DAY, WEATHERS, parse_seeds
 from .bench_backends import BackendError, RunJob, make_backend
+from .bench_runs import COMPLETE, bench_run, finished_metrics
 from .bench_stats import METRICS, bound_table, columns, fmt_mean, mean_ci, paired_table
 from .provenance import collect
 from .reason_cli import add_llm_options, llm_settings
@@ -24,7 +25,6 @@ from .suites import Suite, SuiteError, get_suite, write_suite
 from .bench_figures import write_figures
 from .loss_analysis import loss_table
 from .reliability import calibration_table
-from .observers.eoi_trace import read_eois
 from .tables import TABLES, Table, side_by_side, table
 
 
@@ -238,20 +238,6 @@ COLUMNS = columns("F1 offline", "F1 online", "success", *(f"search {i + 1}" for 
                   "wall s")
 
 
-#: Statuses of a mission that ran to its end (interrupted, error, crash and timeout runs are not averaged).
-COMPLETE = ("time_limit", "all_reported")
-
-
-def finished_metrics(run_dir: Path) -> dict[str, Any] | None:
-    """The metrics of a run directory whose run reached its end (`COMPLETE`), else None: a bench resumes
-    without flying it again."""
-    try:
-        m = json.loads((run_dir / "metrics.json").read_text())
-    except (OSError, ValueError):
-        return None
-    return m if m.get("status") in COMPLETE else None
-
-
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.table is not None and args.configs is not None:
         print("neusis: error: --table gives the configurations (its rows' presets): leave out --configs", file=sys.stderr)
@@ -312,14 +298,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if m is None:
             todo.append(k)
         else:
-            results[k] = {**m, **(read_eois(job.run_dir) or {}), "scenario": job.label, "config_name": job.config,
-                          "resumed": True}
+            results[k] = bench_run(m, job.run_dir, job.config, job.label, resumed=True)
 
     def done(i: int, m: dict[str, Any]) -> None:
         job = jobs[todo[i]]
         print(f"bench: {job.config} on {job.label}: {m.get('status')} (success "
               f"{m.get('success_rate', float('nan')):.2f}, {m.get('wall_s', 0):.0f} s)", file=sys.stderr, flush=True)
-        results[todo[i]] = {**m, **(read_eois(job.run_dir) or {}), "scenario": job.label, "config_name": job.config}
+        results[todo[i]] = bench_run(m, job.run_dir, job.config, job.label)
 
     t0 = time.perf_counter()
     try:

@@ -17,7 +17,7 @@ import statistics
 import pytest
 
 from neusis.cli import main
-from neusis.run_cli import COMPLETE
+from neusis.bench_runs import COMPLETE
 from neusis.suites import get_suite
 
 SUITE = "smoke"
