@@ -40,18 +40,20 @@ def test_ray_and_local_backends_give_identical_runs(tmp_path: Path, local_ray, c
     (scen / "broken.json").write_text("{not json")  # a crash on either backend, recorded
     cfg = tmp_path / "neusis-fast.toml"
     cfg.write_text('preset = "neusis"\nspeed_mps = 12.0\n')
-    args = ["--scenarios", str(scen), "--configs", f"neusis,{cfg}", "--cache-dir", str(tmp_path / "c")]
-    t0 = time.perf_counter()
-    assert main(["bench", *args, "--out", str(tmp_path / "local"), "--workers", "2"]) == 0
+    args = ["--scenarios", str(scen), "--configs", f"neusis,{cfg}"]
+    local_args = [*args, "--out", str(tmp_path / "local"), "--cache-dir", str(tmp_path / "cache-local")]
+    ray_args = [*args, "--out", str(tmp_path / "ray"), "--cache-dir", str(tmp_path / "cache-ray")]  # each its own
+    t0 = time.perf_counter()                                         # programs: events say synthesized or cached
+    assert main(["bench", *local_args, "--workers", "2"]) == 0
     t_local = time.perf_counter() - t0
     t0 = time.perf_counter()
-    assert main(["bench", *args, "--out", str(tmp_path / "ray"), "--backend", "ray", "--workers", "2"]) == 0
+    assert main(["bench", *ray_args, "--backend", "ray", "--workers", "2"]) == 0
     t_ray = time.perf_counter() - t0
-    print(f"local backend {t_local:.1f} s, ray backend {t_ray:.1f} s (6 runs)")
+    print(f"local backend {t_local:.1f} s, ray backend {t_ray:.1f} s (6 runs, 2 at a time)")
     report = io.StringIO()
     assert compare(tmp_path / "local", tmp_path / "ray", frozenset(WALL_CLOCK), events=True, out=report) == 0, \
         report.getvalue()
-    assert "compare: 6 runs in both, 6 identical" in report.getvalue()
+    assert "compare: 4 runs in both, 4 identical" in report.getvalue()  # the broken scenario has no metrics
     local, on_ray = _rows(tmp_path / "local"), _rows(tmp_path / "ray")
     assert [(r["config"], r["scenario"], r["status"]) for r in local] == [
         (r["config"], r["scenario"], r["status"]) for r in on_ray]
@@ -61,7 +63,7 @@ def test_ray_and_local_backends_give_identical_runs(tmp_path: Path, local_ray, c
     assert json.loads((run / "config.json").read_text())["speed_mps"] == 12.0
     assert (run.parent / "s50000.log").is_file() and (run / "trajectory.png").is_file()
     t0 = time.perf_counter()
-    assert main(["bench", *args, "--out", str(tmp_path / "ray"), "--backend", "ray"]) == 0  # resumes, flies none
+    assert main(["bench", *ray_args, "--backend", "ray"]) == 0  # resumes: flies the broken one only
     assert time.perf_counter() - t0 < 30
 
 
