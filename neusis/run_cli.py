@@ -17,6 +17,7 @@ from mission import EVALUATION_SEEDS, GeneratorRequest, ScenarioError, atomic_wr
 from .arguments import TIMES_OF_DAY, WEATHERS, parse_seeds
 from .bench_backends import BackendError, RunJob, make_backend
 from .bench_runs import COMPLETE, bench_run, finished_metrics
+from .observers.rerun_recording import RerunUnavailable
 from .bench_stats import METRICS, bound_table, columns, fmt_mean, mean_ci, paired_table
 from .provenance import collect
 from .reason_cli import add_llm_options, llm_settings
@@ -58,6 +59,19 @@ def _output_options(p: argparse.ArgumentParser) -> None:
                         "run is still refused)")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
+    p.add_argument("--rerun", metavar="FILE.rrd", help="also log the mission to a Rerun recording (frames, boxes, "
+                   "depth, pose, trajectory, observations, reports, belief map, plan) for the Rerun viewer; needs "
+                   "the `rerun` extra")
+
+
+def rerun_observers(args: argparse.Namespace) -> list[Any]:
+    """The Rerun recorder that `--rerun FILE.rrd` asks for, or none (RerunUnavailable without `rerun-sdk`, a
+    ValueError for a path that is not .rrd)."""
+    if not args.rerun:
+        return []
+    from .observers.rerun_recording import RerunRecorder
+
+    return [RerunRecorder(Path(args.rerun))]
 
 
 def add_run_parsers(sub: argparse._SubParsersAction) -> None:
@@ -74,9 +88,6 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:
                                                       "(default neusis)")
     add_llm_options(p, default=None)
     p.add_argument("--cache-dir", help="program cache folder (else $NEUSIS_CACHE_DIR, else cache/)")
-    p.add_argument("--rerun", metavar="FILE.rrd", help="also log the mission to a Rerun recording (frames, boxes, "
-                   "depth, pose, trajectory, observations, reports, belief map, plan) for the Rerun viewer; needs "
-                   "the `rerun` extra")
     p.add_argument("--record-frames", metavar="DATASET",
                    help="also record every frame the agent sees (RGB, depth, poses, time; segmentation and truth "
                         "when the world has them) as a dataset folder, for `neusis replay`")
@@ -154,16 +165,13 @@ def cmd_run(args: argparse.Namespace) -> int:
             env.close()
             print(f"neusis: error: {exc}", file=sys.stderr)
             return 2
-    if args.rerun:
-        from .observers.rerun_recording import RerunRecorder, RerunUnavailable
-
-        try:
-            observers.append(RerunRecorder(Path(args.rerun)))
-        except (RerunUnavailable, ValueError, OSError) as exc:
-            if env is not None:
-                env.close()
-            print(f"neusis: error: {exc}", file=sys.stderr)
-            return 2
+    try:
+        observers += rerun_observers(args)
+    except (RerunUnavailable, ValueError, OSError) as exc:
+        if env is not None:
+            env.close()
+        print(f"neusis: error: {exc}", file=sys.stderr)
+        return 2
     runner = MissionRunner(scenario, config, out, args.cache_dir, progress=None if args.quiet or args.json else sys.stderr,
                            env=env, extra_observers=observers)
     try:
@@ -196,18 +204,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if dataset.end is None:
         print(f"neusis: warning: {args.dataset} has no {END}: the recording was cut short after "
               f"{len(dataset)} frames", file=sys.stderr)
-    if args.rerun:
-        from .observers.rerun_recording import RerunRecorder, RerunUnavailable
-
-        try:
-            observers.append(RerunRecorder(Path(args.rerun)))
-        except (RerunUnavailable, ValueError, OSError) as exc:
-            if env is not None:
-                env.close()
-            print(f"neusis: error: {exc}", file=sys.stderr)
-            return 2
+    try:
+        observers = rerun_observers(args)
+    except (RerunUnavailable, ValueError, OSError) as exc:
+        print(f"neusis: error: {exc}", file=sys.stderr)
+        return 2
     runner = MissionRunner(scenario, config, out, args.cache_dir, progress=None if args.quiet or args.json else sys.stderr,
-                           env=replay_environment(dataset))
+                           env=replay_environment(dataset), extra_observers=observers)
     return _summary(args, runner, runner.run(), out)
 
 
