@@ -13,9 +13,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from .bench_stats import Run
 from .observers.eoi_trace import read_eois
-
-Run = dict[str, Any]
 
 #: The statuses of a run that reached its end (interrupted, error, crash and timeout runs are not averaged).
 COMPLETE = ("time_limit", "all_reported")

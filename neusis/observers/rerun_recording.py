@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from ..loop import LoopObserver, Planned, RunEnd, RunStart, Tick
+from ..loss_analysis import top_label
 from . import ObserverContext, observer
 
 #: The JPEG quality of the logged frames (the frames themselves are lossless in a recorded dataset).
@@ -159,13 +160,13 @@ def _label(o: Any) -> str:
     """A detection's label: the classifiers' best colour and type, the track id, the best P(match)."""
     parts = [o.detection.label]
     if o.colors:
-        parts.append(max(o.colors, key=o.colors.get))
+        parts.append(top_label(o.colors))
     if o.types:
-        parts.append(max(o.types, key=o.types.get))
+        parts.append(top_label(o.types))
     if o.track_id is not None:
         parts.append(f"#{o.track_id}")
     if o.matches:
-        eoi = max(o.matches, key=o.matches.get)
+        eoi = top_label(o.matches)
         parts.append(f"{eoi} {o.matches[eoi]:.2f}")
     return " ".join(parts)
 
