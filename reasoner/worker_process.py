@@ -42,16 +42,12 @@ log = logging.getLogger("neusis.sandbox")
 #: The worker's module, run as `python -m` (not imported here: runpy would then execute it twice).
 WORKER_MODULE = f"{__package__}.worker"
 
-#: Thread-pool and allocator settings of the worker (the caller's environment overrides them). Idle threads must
+#: Thread-pool settings of the worker's libraries (the caller's environment overrides them). Idle threads must
 #: not spin on the cores the simulator renders with: OpenMP (torch) waits passively, and OpenCV runs in the
 #: calling thread, since its pool's idle threads wait in a sched_yield loop; on the default 300 s mission that
-#: loop cost the worker 22 of its 61 s of CPU, 14 s of them in the kernel (issue 16, 2026-12-22).
-#: glibc's malloc keeps freed blocks of up to 32 MB in its heap and trims the heap only past 64 MB free: by its
-#: defaults each of CarNet's 2-12 MB activations is a fresh mmap whose pages the kernel faults in and zeroes
-#: on every frame (6,000 page faults and 16 ms of kernel time per forward pass, 35 -> 23 ms with these;
-#: issue 16, 2026-12-24). Other C libraries ignore the two variables.
-WORKER_ENV = {"OMP_WAIT_POLICY": "PASSIVE", "OPENCV_FOR_THREADS_NUM": "1",
-              "MALLOC_MMAP_THRESHOLD_": str(32 * 2**20), "MALLOC_TRIM_THRESHOLD_": str(64 * 2**20)}
+#: loop cost the worker 22 of its 61 s of CPU, 14 s of them in the kernel (issue 16, 2026-12-22). (CarNet's
+#: runtime sets the allocator itself: `tools.allocator`.)
+WORKER_ENV = {"OMP_WAIT_POLICY": "PASSIVE", "OPENCV_FOR_THREADS_NUM": "1"}
 
 
 class SandboxError(RuntimeError):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -217,3 +218,32 @@ def test_int8_missing_or_from_other_weights_fails_clearly(tiny_weights: Path, ti
         load_runtime(other, int8=True)
     assert main(["train", "int8", "--weights", str(other), "--seeds", "50000"]) == 2
     assert main(["train", "int8", "--weights", str(tmp_path / "none.pt"), "--seeds", "11"]) == 2
+
+
+_FAULTS_PER_FORWARD = """
+import resource, sys, torch
+from pathlib import Path
+from tools.carnet import load_runtime
+torch.set_num_threads(1)
+rt = load_runtime(Path(sys.argv[1]))
+x = torch.rand(1, 4, 240, 320).contiguous(memory_format=torch.channels_last)
+with torch.inference_mode():
+    for _ in range(3):
+        rt.model(x)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(5):
+        rt.model(x)
+print((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 5)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc")
+def test_the_runtime_reuses_its_activations_instead_of_faulting_in_fresh_pages() -> None:
+    """A loaded CarNet's forward passes at 320x240 take their memory from the heap: without `keep_freed_blocks`
+    each pass faulted in thousands of fresh pages (6,000 with the shipped network)."""
+    import subprocess
+
+    from tools.toolkit import CARNET_WEIGHTS, weights_file
+    out = subprocess.run([sys.executable, "-c", _FAULTS_PER_FORWARD, str(weights_file(CARNET_WEIGHTS))],
+                         capture_output=True, text=True, check=True, timeout=120)
+    assert float(out.stdout.strip()) < 200, out.stdout

@@ -123,8 +123,8 @@ def test_the_worker_module_starts_cleanly_as_its_own_entry_point(capfd) -> None:
 
 @pytest.mark.skipif(not os.path.exists("/proc/self/environ"), reason="reads the worker's environment from /proc")
 def test_the_worker_keeps_its_libraries_idle_threads_off_the_cores(monkeypatch) -> None:
-    """OpenMP waits passively, OpenCV runs in the calling thread (its pool's idle threads spin in sched_yield) and
-    malloc keeps CarNet's activations in its heap, unless the caller's environment says otherwise."""
+    """OpenMP waits passively and OpenCV runs in the calling thread (its pool's idle threads spin in sched_yield),
+    unless the caller's environment says otherwise."""
     monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)
     monkeypatch.setenv("OPENCV_FOR_THREADS_NUM", "3")
     with Sandbox(config=SandboxConfig()) as sb:
@@ -132,7 +132,6 @@ def test_the_worker_keeps_its_libraries_idle_threads_off_the_cores(monkeypatch) 
         with open(f"/proc/{sb.worker_pid}/environ", "rb") as fh:
             env = dict(kv.split(b"=", 1) for kv in fh.read().split(b"\0") if b"=" in kv)
     assert env[b"OMP_WAIT_POLICY"] == b"PASSIVE" and env[b"OPENCV_FOR_THREADS_NUM"] == b"3"
-    assert int(env[b"MALLOC_MMAP_THRESHOLD_"]) >= 16 * 2**20 <= int(env[b"MALLOC_TRIM_THRESHOLD_"])
     monkeypatch.delenv("OPENCV_FOR_THREADS_NUM")
     with Sandbox(config=SandboxConfig()) as sb:
         sb.load({"p": program()})

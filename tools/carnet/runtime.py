@@ -16,6 +16,7 @@ from torch.nn import functional as F
 from mission.frame import Frame
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
 
+from ..allocator import keep_freed_blocks
 from ..geometry import depth_edges, height_map
 from ..types import Box, box_iou
 from .errors import WeightsError
@@ -104,6 +105,7 @@ class CarNetRuntime:
     def __init__(self, state: dict[str, Any], device: str = "cpu", threshold: float = 0.5,
                  min_pixels: int = 12, depth_edge_rel: float = 0.04, int8_of: Path | None = None) -> None:
         check_format(state)
+        keep_freed_blocks()  # the activations are reused from the heap, not faulted in afresh every frame
         self.int8 = int8_of is not None
         """Whether the network runs in int8 (`tools.carnet.quantized`, from the file beside `int8_of`)."""
         self.model: torch.nn.Module
