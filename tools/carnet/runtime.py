@@ -26,11 +26,19 @@ from .quantized import CAT_SCALES_WARNING, load_int8
 WEIGHTS_FORMAT = "neusis-carnet/1"
 
 
-def network_input(frame: Frame) -> np.ndarray:
-    """4 x H x W float32: RGB in [0, 1] and height above the ground / 3 m, clipped to [0, 1] (0 for sky)."""
-    rgb = frame.rgb.astype(np.float32).transpose(2, 0, 1) / 255.0
+def network_input_hwc(frame: Frame) -> np.ndarray:
+    """H x W x 4 float32, the network's channels last: RGB in [0, 1] and height above the ground / 3 m, clipped
+    to [0, 1] (0 for sky)."""
+    x = np.empty(frame.rgb.shape[:2] + (4,), dtype=np.float32)
+    np.divide(frame.rgb, np.float32(255.0), out=x[..., :3], dtype=np.float32)
     z = np.nan_to_num(height_map(frame), nan=0.0)
-    return np.concatenate([rgb, np.clip(z / 3.0, 0.0, 1.0).astype(np.float32)[None]], axis=0)
+    x[..., 3] = np.clip(z / 3.0, 0.0, 1.0)
+    return x
+
+
+def network_input(frame: Frame) -> np.ndarray:
+    """4 x H x W float32 (contiguous): `network_input_hwc` with the channels first."""
+    return np.ascontiguousarray(network_input_hwc(frame).transpose(2, 0, 1))
 
 
 def _pad8(x: torch.Tensor) -> tuple[torch.Tensor, int, int]:
@@ -42,8 +50,8 @@ def _pad8(x: torch.Tensor) -> tuple[torch.Tensor, int, int]:
 def network_tensor(frame: Frame, device: str = "cpu") -> tuple[torch.Tensor, int, int]:
     """The network's input for a frame (1 x 4 x H' x W', padded to multiples of 8, channels-last) and the
     frame's own height and width."""
-    x, h, w = _pad8(torch.from_numpy(network_input(frame))[None].to(device))
-    return x.contiguous(memory_format=torch.channels_last), h, w
+    x, h, w = _pad8(torch.from_numpy(network_input_hwc(frame)).permute(2, 0, 1)[None].to(device))
+    return x.contiguous(memory_format=torch.channels_last), h, w  # no copy when unpadded on the CPU
 
 
 def prepare_for_inference(model: CarNet, device: str = "cpu") -> CarNet:
