@@ -121,7 +121,9 @@ class OCSortTrack:
                                                       frame.camera, frame.intrinsics))
         tracks = self.tracker.update(detections)
         if self.tracker.config.ego_motion:  # a copy: a frame's buffers may be reused for the next frame
-            self._last = _View(frame.camera, frame.intrinsics, np.array(frame.depth, dtype=np.float32, copy=True))
+            depth = np.array(frame.depth, dtype=np.float32, copy=True)
+            depth.flags.writeable = False  # never written: snapshots share it
+            self._last = _View(frame.camera, frame.intrinsics, depth)
         return tracks
 
     def reset(self) -> None:
@@ -129,11 +131,12 @@ class OCSortTrack:
         self._last = None
 
     def snapshot(self) -> object:
-        """The tracks and the last view, copied (for `restore`)."""
-        return copy.deepcopy((self.tracker, self._last))
+        """The tracks, copied, and the last view, which is immutable (for `restore`)."""
+        return copy.deepcopy(self.tracker), self._last
 
     def restore(self, state: object) -> None:
-        self.tracker, self._last = copy.deepcopy(state)  # type: ignore[misc]
+        tracker, self._last = state  # type: ignore[misc]
+        self.tracker = copy.deepcopy(tracker)
 
 
 @backend("track", "none")
