@@ -157,12 +157,17 @@ class CarNetRuntime:
         for lab in range(1, n):
             if stats[lab, cv2.CC_STAT_AREA] < self.min_pixels:
                 continue
-            mask = labels == lab
             x, y, bw, bh = (int(v) for v in stats[lab, :4])
-            small = mask[::2, ::2][:fh, :fw]
-            pooled = feats[:, small].mean(axis=1) if small.any() else feats.reshape(feats.shape[0], -1).mean(axis=1)
+            inside = labels[y:y + bh, x:x + bw] == lab  # the component within its box: nothing outside it
+            mask = np.zeros(labels.shape, dtype=bool)
+            mask[y:y + bh, x:x + bw] = inside
+            # the feature cells (every second pixel) of the box, gathered in the order of the whole map's
+            r0, r1, c0, c1 = (y + 1) // 2, min(fh, (y + bh + 1) // 2), (x + 1) // 2, min(fw, (x + bw + 1) // 2)
+            small = mask[2 * r0:2 * r1:2, 2 * c0:2 * c1:2]
+            pooled = (feats[:, r0:r1, c0:c1][:, small].mean(axis=1) if small.any()
+                      else feats.reshape(feats.shape[0], -1).mean(axis=1))
             out.append(Instance(mask, (float(x), float(y), float(x + bw), float(y + bh)),
-                                float(prob[mask].mean()), pooled.astype(np.float32)))
+                                float(prob[y:y + bh, x:x + bw][inside].mean()), pooled.astype(np.float32)))
         out.sort(key=lambda i: -i.score)
         self._last = (frame, out)
         return out
