@@ -3,7 +3,8 @@
     .venv/bin/neusis bench --seeds 50000..50011 --configs benchmarks/configs/neusis-full-300s.toml --out runs/perf
     .venv/bin/python benchmarks/mission_speed.py runs/perf [MORE_BENCH_DIRS ...] [--out FILE]
 
-Reads every run's `metrics.json` (`wall_s`, `frames`, `mission_time_s`, `component_s`, `peak_rss_mb`, `cpu_s`).
+Reads every run's `metrics.json` (`wall_s`, `frames`, `mission_time_s`, `component_s`, `tool_s`, `peak_rss_mb`,
+`cpu_s`).
 With several directories (e.g. the same configuration run by two versions of the code, alternating), each
 directory's configurations are named `DIR: CONFIG`.
 Each component's time is its seconds summed over the runs, per frame and as a share of the summed wall
@@ -52,6 +53,15 @@ def summary(metrics: list[dict[str, Any]]) -> list[str]:
     rest = 100 * (total - sum(comp.values())) / total
     rest_text = (f"rest (loop, observers, start-up) {rest:.1f} %" if rest >= 0 else
                  f"overlap {-rest:.1f} % of the wall time (components running at the same time)")
+    tool: dict[str, float] = {}
+    timed = [m for m in metrics if m.get("tool_s")]
+    for m in timed:
+        for k, v in m["tool_s"].items():
+            tool[k] = tool.get(k, 0.0) + v
+    timed_frames = sum(m["frames"] for m in timed)
+    tools = ("  tools per frame (the frame's programs together, a result shared within the frame counted once): "
+             + ", ".join(f"{k} {1000 * v / timed_frames:.1f} ms" for k, v in sorted(tool.items(), key=lambda kv: -kv[1]))
+             if timed_frames else "  tools per frame: not recorded (runs before 2026-12-24)")
     sim = [m["mission_time_s"] for m in metrics]
     rss = [m["peak_rss_mb"] for m in metrics if m.get("peak_rss_mb")]
     memory = (f"  peak RSS (MiB, main + sandbox worker): median {statistics.median(r['total'] for r in rss):.0f}, "
@@ -70,6 +80,7 @@ def summary(metrics: list[dict[str, Any]]) -> list[str]:
             f"  {statistics.median(fps):.1f} frames per second in the loop (median of metrics.json's frames_per_s; "
             f"{1000 / statistics.median(fps):.0f} ms per frame)",
             f"  time per frame: {shares}; {rest_text}",
+            tools,
             memory,
             processor,
             "  per run: " + ", ".join(f"{m['scenario_seed']} {m['wall_s']:.1f} s" for m in metrics)]

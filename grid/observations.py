@@ -43,3 +43,5 @@ class FrameObservations:
     """EOIs whose program failed on this frame and were switched to the fallback program."""
     seconds: float = 0.0
     program_seconds: Mapping[str, float] = field(default_factory=dict)
+    tool_seconds: Mapping[str, float] = field(default_factory=dict)
+    """Seconds per tool over every program's run (a tool result shared within the frame counted once)."""

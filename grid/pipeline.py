@@ -30,6 +30,11 @@ from .observations import FrameObservations, Observation
 log = logging.getLogger("neusis.grid")
 
 
+def _added(a: Mapping[str, float], b: Mapping[str, float]) -> dict[str, float]:
+    """Seconds per tool of two runs together."""
+    return {k: a.get(k, 0.0) + b.get(k, 0.0) for k in {**a, **b}}
+
+
 @dataclass
 class EOIProgram:
     """An EOI, the program that looks for it, and the fallback that replaces the program if it fails."""
@@ -185,12 +190,16 @@ class Grid:
                                                    for i in switched], same_frame=True)
             for i, r in zip(switched, again):
                 seconds = results[i].seconds + r.seconds  # the failed program's tool time counts too
-                results[i] = ExecResult(r.candidates, r.error, seconds, r.prints, r.calls)
+                results[i] = ExecResult(r.candidates, r.error, seconds, r.prints, r.calls,
+                                        _added(results[i].tool_seconds, r.tool_seconds))
                 if r.error is not None:
                     errors[i] = r.error
         obs = self._merge(frame, {i: r.candidates for i, r in results.items() if r.error is None})
+        tools: dict[str, float] = {}
+        for r in results.values():
+            tools = _added(tools, r.tool_seconds)
         return FrameObservations(frame.index, frame.t, frame.camera, frame.pose, obs, errors, tuple(switched),
-                                 time.perf_counter() - t0, {i: r.seconds for i, r in results.items()})
+                                 time.perf_counter() - t0, {i: r.seconds for i, r in results.items()}, tools)
 
     def _global_track(self, eoi: str, c: Candidate) -> Candidate:
         """The candidate with its track id made unique across programs, fallbacks and worker restarts

@@ -22,7 +22,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import CodeType, FunctionType
 from typing import Any, Protocol
@@ -75,6 +75,8 @@ class ExecResult:
     seconds: float = 0.0
     prints: tuple[str, ...] = ()
     calls: tuple[ToolCall, ...] = ()
+    tool_seconds: Mapping[str, float] = field(default_factory=dict)
+    """Seconds spent in each tool during the run; a result another run of the frame computed first costs nothing."""
 
     @property
     def ok(self) -> bool:
@@ -99,6 +101,7 @@ class _State:
     tracked: dict[str, Any] = field(default_factory=dict)
     prints: list[str] = field(default_factory=list)
     calls: list[ToolCall] | None = None
+    tool_seconds: dict[str, float] = field(default_factory=dict)
     full_frame: Any = None
     program_frame: Any = None
 
@@ -263,6 +266,7 @@ class Executor:
                 raise ToolError(f"{name}: {exc}") from None
             finally:
                 state.in_tool -= shared
+                state.tool_seconds[name] = state.tool_seconds.get(name, 0.0) + time.perf_counter() - t0
             if state.expired:
                 raise SandboxTimeout()
             state.memo[key] = (out, args, kwargs)  # the arguments stay alive: their ids stay unique
@@ -383,6 +387,7 @@ class Executor:
     def _run(self, compiled: CompiledProgram, key: str, frame: Frame, query: EOIQuery) -> ExecResult:
         self.state.prints = []
         self.state.calls = [] if self.config.trace else None
+        self.state.tool_seconds = {}
 
         def body() -> Any:
             func = self._define(compiled)  # afresh: no state survives from the program's last run
@@ -394,20 +399,21 @@ class Executor:
         prints = tuple(self.state.prints)
         calls = tuple(self.state.calls or ())
         self.state.calls = None
+        tools = dict(self.state.tool_seconds)
         if isinstance(value, ProgramError):
-            return ExecResult(error=value, seconds=seconds, prints=prints, calls=calls)
+            return ExecResult(error=value, seconds=seconds, prints=prints, calls=calls, tool_seconds=tools)
         result = self.contract.result
         if not isinstance(value, list) or not all(isinstance(c, result) for c in value):
             what = type(value).__name__ if not isinstance(value, list) else "a list holding " + ", ".join(
                 sorted({type(c).__name__ for c in value if not isinstance(c, result)}))
             return ExecResult(error=ProgramError("return_type", "TypeError",
                                                  f"the program must return a list of {result.__name__}, got {what}"),
-                              seconds=seconds, prints=prints, calls=calls)
+                              seconds=seconds, prints=prints, calls=calls, tool_seconds=tools)
         problem = _result_problem(value, self.config.max_candidates)
         if problem is not None:
             return ExecResult(error=ProgramError("return_type", "ValueError", problem),
-                              seconds=seconds, prints=prints, calls=calls)
-        return ExecResult(tuple(value), None, seconds, prints, calls)
+                              seconds=seconds, prints=prints, calls=calls, tool_seconds=tools)
+        return ExecResult(tuple(value), None, seconds, prints, calls, tools)
 
     def begin_frame(self, frame: Frame | None = None) -> None:
         """Forget the previous frame's tool results; programs get `frame` without its ground truth (seg)."""

@@ -1,5 +1,7 @@
 """A counting `find` backend for the GRiD tests: wraps the oracle and counts its calls in the shared store."""
 
+import time
+
 from mission.frame import Frame
 from tools import Detection, ToolResources, backend
 from tools.backends.oracle import OracleFind, OracleOptions
@@ -16,4 +18,5 @@ class CountingFind:
 
     def __call__(self, frame: Frame, object_name: str) -> list[Detection]:
         self.shared["find_calls"] += 1
+        time.sleep(self.shared.get("find_sleep_s", 0.0))  # a slow detector, when a test asks for one
         return self.inner(frame, object_name)

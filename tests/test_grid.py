@@ -63,6 +63,19 @@ def test_observations_match_the_right_eoi_and_find_runs_once_per_frame(scene) ->
     assert red.camera is frames[-1].camera and red.pose == frames[-1].pose
 
 
+def test_each_tools_time_is_counted_once_per_frame_whichever_program_asked_first(scene) -> None:
+    """`tool_seconds` holds the seconds in each tool over the frame's programs: the shared `find` once, not
+    once per program, and within the programs' own time."""
+    frames, resources = scene
+    sb = oracle_sandbox(resources)
+    sb.resources.shared["find_sleep_s"] = 0.05
+    grid = Grid(sb, [eoi("red_suv", "a red SUV"), eoi("blue_sedan", "a blue sedan"), eoi("not_white", "not white")])
+    out = grid.process(frames[0])
+    assert 0.05 <= out.tool_seconds["find"] < 0.09  # three programs, one call
+    assert {"find", "segment", "project_to_3d", "classify_object_attributes"} <= set(out.tool_seconds)
+    assert sum(out.tool_seconds.values()) <= sum(out.program_seconds.values())
+
+
 def test_a_failing_program_is_replaced_by_the_fallback_on_the_same_frame(scene) -> None:
     frames, resources = scene
     sb = oracle_sandbox(resources)

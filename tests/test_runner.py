@@ -85,6 +85,10 @@ def test_a_run_leaves_every_file(run_dir) -> None:
     cores = os.cpu_count() or 1  # this process's time is the mission's (this process ran other tests before),
     assert cpu["main"] < metrics["wall_s"] * cores + 5 and cpu["worker"] < metrics["wall_s"] * cores + 10  # + start
     assert 0 <= cpu["kernel"] <= cpu["total"]
+    tools = metrics["tool_s"]  # the tools component split by tool (the default programs call all six)
+    assert set(tools) == {"find", "segment", "project_to_3d", "classify_object_attributes", "classify_object_types",
+                          "track"} and tools["find"] == max(tools.values())  # CarNet runs inside find
+    assert sum(tools.values()) <= metrics["component_s"]["tools"] + 0.05
     tracking = metrics["tracking"]  # every observation of every frame was scored against the true cars
     assert tracking["obs"] == sum(e["observations"] for e in events if e["event"] == "frame") > 0
     assert 0 < tracking["matched"] <= tracking["obs"] and tracking["with_id"] <= tracking["obs"]

@@ -21,7 +21,8 @@ from ..loop import COMPONENTS, LoopObserver, Planned, RunEnd, RunStart, Tick
 METRICS_FORMAT = "neusis-metrics/1"
 #: Keys of metrics.json that depend on the machine and its load, or on how the loop overlapped its work
 #: (`frames_ahead`), not on the flight (comparisons skip them).
-MACHINE_KEYS = ("wall_s", "frames_per_s", "component_s", "component_share", "peak_rss_mb", "cpu_s", "frames_ahead")
+MACHINE_KEYS = ("wall_s", "frames_per_s", "component_s", "component_share", "tool_s", "peak_rss_mb", "cpu_s",
+                "frames_ahead")
 
 
 class MetricsObserver(LoopObserver):
@@ -34,6 +35,8 @@ class MetricsObserver(LoopObserver):
         """The UAV's commanded speed, at which the oracle bound flies too."""
         self.wall0 = time.perf_counter()
         self.seconds: dict[str, float] = {c: 0.0 for c in COMPONENTS}
+        self.tool_seconds: dict[str, float] = {}
+        """Seconds per tool, the frames' programs together (within the `tools` component)."""
         self.path_xy: list[tuple[float, float]] = []
         self.path_m = 0.0
         self.koz_entries: list[dict[str, Any]] = []
@@ -55,6 +58,8 @@ class MetricsObserver(LoopObserver):
 
     def on_tick(self, tick: Tick) -> None:
         self._add(tick.seconds)
+        for k, v in tick.observations.tool_seconds.items():
+            self.tool_seconds[k] = self.tool_seconds.get(k, 0.0) + v
         p = tick.step.pose
         self.path_m += math.dist(self.path_xy[-1], (p.x, p.y))
         self.path_xy.append((p.x, p.y))
@@ -72,18 +77,20 @@ class MetricsObserver(LoopObserver):
         self.metrics = mission_metrics(end.scenario, self.config_name, end, self.path_m, self.koz_entries,
                                        self.collisions, self.seconds, time.perf_counter() - self.wall0,
                                        self.speed_mps, self.world,
-                                       self.tracks.counts().document() if self.tracks is not None else None)
+                                       self.tracks.counts().document() if self.tracks is not None else None,
+                                       self.tool_seconds)
         atomic_write_text(self.path, json.dumps(self.metrics, indent=2) + "\n")
 
 
 def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: float, koz: list[dict[str, Any]],
                     collisions: int, seconds: dict[str, float], wall_s: float,
                     speed_mps: float, world: ResolvedWorld | None = None,
-                    tracking: dict[str, Any] | None = None) -> dict[str, Any]:
+                    tracking: dict[str, Any] | None = None,
+                    tool_seconds: dict[str, float] | None = None) -> dict[str, Any]:
     """The metrics document of a run (scored against the scenario's truth when it has one for every EOI);
     `world` is the scenario's resolved world when the caller has it, `tracking` the track-id figures
     (`mission.track_scoring.TrackCounts.document`) when it followed the flight, `speed_mps` the UAV's
-    commanded speed (the oracle bound's)."""
+    commanded speed (the oracle bound's), `tool_seconds` the seconds per tool of the frames' programs."""
     n = len(scenario.mission.eois)
     total = sum(seconds.values())
     base = {"format": METRICS_FORMAT, "status": end.status, "error": end.error, "config": config_name,
@@ -94,6 +101,7 @@ def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: f
             "frames_per_s": round(end.frames / end.loop_s, 2) if end.loop_s > 0 else 0.0,
             "component_s": {k: round(v, 2) for k, v in seconds.items()},
             "component_share": {k: round(v / total, 3) if total else 0.0 for k, v in seconds.items()},
+            "tool_s": {k: round(v, 2) for k, v in sorted((tool_seconds or {}).items())},
             "peak_rss_mb": dict(end.peak_rss_mb), "cpu_s": dict(end.cpu_s), "frames_ahead": _frames_ahead(end),
             "tracking": tracking}
     if any(e.id not in scenario.truth for e in scenario.mission.eois):
