@@ -38,26 +38,29 @@ def runs(bench: Path, prefix: str = "") -> dict[str, list[dict[str, Any]]]:
     return out
 
 
+def _totals(metrics: list[dict[str, Any]], key: str) -> dict[str, float]:
+    """A metrics.json field of seconds by name (`component_s`, `tool_s`), summed over the runs."""
+    out: dict[str, float] = {}
+    for m in metrics:
+        for k, v in (m.get(key) or {}).items():
+            out[k] = out.get(k, 0.0) + v
+    return out
+
+
 def summary(metrics: list[dict[str, Any]]) -> list[str]:
     """Lines for one configuration's runs."""
     wall = [m["wall_s"] for m in metrics]
     fps = [m["frames_per_s"] for m in metrics]
     total = sum(wall)
-    comp: dict[str, float] = {}
-    for m in metrics:
-        for k, v in m.get("component_s", {}).items():
-            comp[k] = comp.get(k, 0.0) + v
+    comp = _totals(metrics, "component_s")
     frames = sum(m["frames"] for m in metrics)
     shares = ", ".join(f"{k} {1000 * v / frames:.1f} ms ({100 * v / total:.1f} %)"
                        for k, v in sorted(comp.items(), key=lambda kv: -kv[1]))
     rest = 100 * (total - sum(comp.values())) / total
     rest_text = (f"rest (loop, observers, start-up) {rest:.1f} %" if rest >= 0 else
                  f"overlap {-rest:.1f} % of the wall time (components running at the same time)")
-    tool: dict[str, float] = {}
     timed = [m for m in metrics if m.get("tool_s")]
-    for m in timed:
-        for k, v in m["tool_s"].items():
-            tool[k] = tool.get(k, 0.0) + v
+    tool = _totals(timed, "tool_s")
     timed_frames = sum(m["frames"] for m in timed)
     tools = ("  tools per frame (the frame's programs together, a result shared within the frame counted once): "
              + ", ".join(f"{k} {1000 * v / timed_frames:.1f} ms" for k, v in sorted(tool.items(), key=lambda kv: -kv[1]))

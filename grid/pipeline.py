@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from mission.descriptions import Description
@@ -30,9 +30,13 @@ from .observations import FrameObservations, Observation
 log = logging.getLogger("neusis.grid")
 
 
-def _added(a: Mapping[str, float], b: Mapping[str, float]) -> dict[str, float]:
-    """Seconds per tool of two runs together."""
-    return {k: a.get(k, 0.0) + b.get(k, 0.0) for k in {**a, **b}}
+def _summed(seconds: Iterable[Mapping[str, float]]) -> dict[str, float]:
+    """Seconds per tool of several runs together."""
+    out: dict[str, float] = {}
+    for s in seconds:
+        for k, v in s.items():
+            out[k] = out.get(k, 0.0) + v
+    return out
 
 
 @dataclass
@@ -191,15 +195,13 @@ class Grid:
             for i, r in zip(switched, again):
                 seconds = results[i].seconds + r.seconds  # the failed program's tool time counts too
                 results[i] = ExecResult(r.candidates, r.error, seconds, r.prints, r.calls,
-                                        _added(results[i].tool_seconds, r.tool_seconds))
+                                        _summed([results[i].tool_seconds, r.tool_seconds]))
                 if r.error is not None:
                     errors[i] = r.error
         obs = self._merge(frame, {i: r.candidates for i, r in results.items() if r.error is None})
-        tools: dict[str, float] = {}
-        for r in results.values():
-            tools = _added(tools, r.tool_seconds)
         return FrameObservations(frame.index, frame.t, frame.camera, frame.pose, obs, errors, tuple(switched),
-                                 time.perf_counter() - t0, {i: r.seconds for i, r in results.items()}, tools)
+                                 time.perf_counter() - t0, {i: r.seconds for i, r in results.items()},
+                                 _summed(r.tool_seconds for r in results.values()))
 
     def _global_track(self, eoi: str, c: Candidate) -> Candidate:
         """The candidate with its track id made unique across programs, fallbacks and worker restarts

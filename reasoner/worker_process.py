@@ -47,7 +47,7 @@ WORKER_MODULE = f"{__package__}.worker"
 #: calling thread, since its pool's idle threads wait in a sched_yield loop; on the default 300 s mission that
 #: loop cost the worker 22 of its 61 s of CPU, 14 s of them in the kernel (issue 16, 2026-12-22). (CarNet's
 #: runtime sets the allocator itself: `tools.allocator`.)
-WORKER_ENV = {"OMP_WAIT_POLICY": "PASSIVE", "OPENCV_FOR_THREADS_NUM": "1"}
+WORKER_THREAD_ENV = {"OMP_WAIT_POLICY": "PASSIVE", "OPENCV_FOR_THREADS_NUM": "1"}
 
 
 class SandboxError(RuntimeError):
@@ -68,7 +68,7 @@ class WorkerLaunch:
         self.frames = frames if frames is not None else FrameWriter()
         # the worker imports what this process can (plugin tool modules included)
         path = os.pathsep.join(p for p in sys.path if p)
-        env = {**WORKER_ENV, **os.environ, KEY_ENV: key.hex(), "PYTHONPATH": path}
+        env = {**WORKER_THREAD_ENV, **os.environ, KEY_ENV: key.hex(), "PYTHONPATH": path}
         self.proc: subprocess.Popen[bytes] = subprocess.Popen(
             [sys.executable, "-P", "-m", WORKER_MODULE, address], env=env, stdin=subprocess.DEVNULL,
             pass_fds=(self.frames.fd,))

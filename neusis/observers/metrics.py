@@ -46,9 +46,11 @@ class MetricsObserver(LoopObserver):
         """The scenario's world, resolved at the start (so that the end, perhaps after a signal, is quick)."""
         self.tracks: TrackTally | None = None
 
-    def _add(self, seconds: dict[str, float] | Any) -> None:
+    def _add(self, seconds: dict[str, float] | Any, into: dict[str, float] | None = None) -> None:
+        """Add seconds by name to `into` (default: the components' seconds)."""
+        into = self.seconds if into is None else into
         for k, v in seconds.items():
-            self.seconds[k] = self.seconds.get(k, 0.0) + v
+            into[k] = into.get(k, 0.0) + v
 
     def on_start(self, start: RunStart) -> None:
         self.world = resolve_world(start.scenario)
@@ -58,8 +60,7 @@ class MetricsObserver(LoopObserver):
 
     def on_tick(self, tick: Tick) -> None:
         self._add(tick.seconds)
-        for k, v in tick.observations.tool_seconds.items():
-            self.tool_seconds[k] = self.tool_seconds.get(k, 0.0) + v
+        self._add(tick.observations.tool_seconds, self.tool_seconds)
         p = tick.step.pose
         self.path_m += math.dist(self.path_xy[-1], (p.x, p.y))
         self.path_xy.append((p.x, p.y))
