@@ -43,7 +43,13 @@ def backproject(camera: CameraPose, intrinsics: CameraIntrinsics, u: np.ndarray,
 def backproject_rays(camera: CameraPose, camera_rays: np.ndarray, depth: np.ndarray) -> np.ndarray:
     """ENU points (shape of depth + (3,)) along camera-frame rays (z = 1, as `rays` gives) at planar depths."""
     d = np.asarray(depth, dtype=np.float64)
-    return camera.position + (camera_rays * d[..., None]) @ camera.rotation.T
+    scaled = np.empty(np.broadcast_shapes(camera_rays.shape, d.shape + (1,)), dtype=np.float64)
+    for k in range(3):  # one coordinate at a time: numpy's loops over a last axis of 3 are slow
+        np.multiply(camera_rays[..., k], d, out=scaled[..., k])
+    points = scaled @ camera.rotation.T
+    for k in range(3):
+        points[..., k] += camera.position[k]
+    return points
 
 
 def project(camera: CameraPose, intrinsics: CameraIntrinsics, points: np.ndarray,

@@ -36,8 +36,21 @@ class RenderOutput:
 
 
 def _mat3(a: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """a (N x 3) @ m (3 x 3) without BLAS: OpenBLAS threads fight the render threads."""
-    return a[:, 0:1] * m[0] + a[:, 1:2] * m[1] + a[:, 2:3] * m[2]
+    """a (N x 3) @ m (3 x 3) without BLAS (OpenBLAS threads fight the render threads), one output column at a
+    time: a[:, 0] m[0, j] + a[:, 1] m[1, j] + a[:, 2] m[2, j], summed in that order (long inner loops)."""
+    x, y, z = a[:, 0], a[:, 1], a[:, 2]
+    out = np.empty(a.shape, dtype=np.result_type(a, m))
+    for j in range(3):
+        out[:, j] = x * m[0, j] + y * m[1, j] + z * m[2, j]
+    return out
+
+
+def _along(origin: np.ndarray, dirs: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The points origin + dirs * t (dirs N x 3, t (N,)), one coordinate at a time."""
+    out = np.empty(dirs.shape, dtype=np.result_type(origin, dirs, t))
+    for k in range(3):
+        out[:, k] = origin[k] + dirs[:, k] * t
+    return out
 
 
 def _lower_priority(nice: int) -> None:
@@ -246,18 +259,18 @@ class Renderer:
         ok = prim >= 0
         # Work on every pixel (no boolean indexing, which is slow); misses read the sentinel row -1.
         face = np.where(ok, prim, -1)
-        color = self._lit[face]
+        color = self._lit.take(face, axis=0)  # take: a quarter of fancy indexing's time
         if self._shadow is not None or self._lamps is not None:
-            points = origin + dirs * np.where(ok, t, np.float32(0.0))[:, None]
+            points = _along(origin, dirs, np.where(ok, t, np.float32(0.0)))
             if self._shadow is not None:
-                shade = self._shadow.shadowed(points, self._ndl[face])
-                color += (self._unlit[face] - color) * shade[:, None]
+                shade = self._shadow.shadowed(points, self._ndl.take(face))
+                color += (self._unlit.take(face, axis=0) - color) * shade[:, None]
             if self._lamps is not None:
                 light, lo, res = self._lamps
                 ix = np.clip(((points[:, 0] - lo) / res).astype(np.int32), 0, light.shape[1] - 1)
                 iy = np.clip(((points[:, 1] - lo) / res).astype(np.int32), 0, light.shape[0] - 1)
                 fade = 1.0 / (1.0 + (points[:, 2] / np.float32(4.0)) ** 2)  # lamps light the ground most
-                color += self._base[face] * ((light[iy, ix] * fade)[:, None] * _LAMP_RGB)
+                color += self._base.take(face, axis=0) * ((light[iy, ix] * fade)[:, None] * _LAMP_RGB)
         if not ok.all():
             sky = ~ok
             sky_dirs = dirs[sky]
@@ -288,7 +301,7 @@ class Renderer:
             img = img + n[:, :3] * sigma
             depth = depth * (1.0 + np.float32(c.depth_noise_rel) * n[:, 3])
         rgb = (np.clip(img, 0.0, 1.0) * np.float32(255.0) + np.float32(0.5)).astype(np.uint8)
-        return rgb, depth.astype(np.float32, copy=False), self._ids[face]
+        return rgb, depth.astype(np.float32, copy=False), self._ids.take(face)
 
     def close(self) -> None:
         """Stop the worker threads."""

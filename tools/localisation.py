@@ -7,6 +7,7 @@ import numpy as np
 from mission.camera import backproject
 from mission.frame import Frame
 
+from .quantiles import median, percentiles
 from .types import Detection, Mask, Point3D
 
 #: Relative depth noise assumed for the covariance (the simulator's clear-day sensor is 0.4 %).
@@ -35,8 +36,9 @@ def robust_centre(pts: np.ndarray) -> np.ndarray:
     """Centre of an object's visible surface points: the middle of their 5-95 % ground extent, at their mean height."""
     centre = pts.mean(axis=0)
     if len(pts) >= 8:  # the visible surface's mean leans towards the camera: use the extent's middle
-        lo, hi = np.percentile(pts[:, :2], [5, 95], axis=0)
-        centre[:2] = (lo + hi) / 2
+        for axis in (0, 1):
+            lo, hi = percentiles(np.ascontiguousarray(pts[:, axis]), (5, 95))
+            centre[axis] = (lo + hi) / 2
     return centre
 
 
@@ -61,17 +63,18 @@ def project_pointcloud(frame: Frame, mask: Mask, max_points: int = 4000) -> Poin
     if len(d) > max_points:  # deterministic thinning keeps cost bounded on big masks
         keep = np.linspace(0, len(d) - 1, max_points).astype(np.int64)
         v, u, d = v[keep], u[keep], d[keep]
-    near = np.median(d[d <= np.median(d)])
-    mad = np.median(np.abs(d - near)) * 1.4826
+    near = median(d[d <= median(d)])
+    mad = median(np.abs(d - near)) * 1.4826
     inlier = np.abs(d - near) <= max(1.5, 3.0 * mad)
     pts = backproject(frame.camera, frame.intrinsics, u[inlier], v[inlier], d[inlier])
     centre = robust_centre(pts)
     pick = np.linspace(0, len(d) - 1, min(SAMPLES, len(d))).astype(np.int64)
     samples = backproject(frame.camera, frame.intrinsics, u[pick], v[pick], d[pick]).astype(np.float32)
     spread = np.cov(pts.T) / len(pts) if len(pts) > 3 else np.zeros((3, 3))
-    cov = _ray_covariance(frame, centre, float(np.median(d[inlier]))) + spread
+    range_m = median(d[inlier])
+    cov = _ray_covariance(frame, centre, range_m) + spread
     return Point3D(centre, cov, n_points=int(len(pts)), method="pointcloud",
-                   extras={"rejected": float((~inlier).sum()), "range_m": float(np.median(d[inlier]))},
+                   extras={"rejected": float((~inlier).sum()), "range_m": range_m},
                    samples=samples)
 
 

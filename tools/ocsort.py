@@ -55,6 +55,7 @@ Deliberate differences from the reference code (all small, all documented on the
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Protocol
 
@@ -143,16 +144,17 @@ def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _box_to_z(box: np.ndarray) -> np.ndarray:
     """(x0, y0, x1, y1) -> measurement (cx, cy, area, aspect w/h)."""
-    w, h = box[2] - box[0], box[3] - box[1]
-    return np.array([box[0] + w / 2, box[1] + h / 2, w * h, w / h])
+    x0, y0, x1, y1 = box.tolist()  # Python floats: numpy's per-element overhead dominates four numbers
+    w, h = x1 - x0, y1 - y0
+    return np.array([x0 + w / 2, y0 + h / 2, w * h, w / h])
 
 
 def _z_to_box(z: np.ndarray) -> np.ndarray | None:
     """(cx, cy, area, aspect, ...) -> (x0, y0, x1, y1), or None when the state is not a valid box."""
-    cx, cy, s, r = (float(t) for t in z[:4])
-    if not (np.isfinite([cx, cy, s, r]).all() and s > 0 and r > 0):
+    cx, cy, s, r = z[:4].tolist()
+    if not (math.isfinite(cx) and math.isfinite(cy) and math.isfinite(s) and math.isfinite(r) and s > 0 and r > 0):
         return None
-    w = np.sqrt(s * r)
+    w = math.sqrt(s * r)
     h = s / w
     return np.array([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])
 
@@ -163,7 +165,13 @@ def _centres(boxes: np.ndarray) -> np.ndarray:
 
 
 def _direction(from_box: np.ndarray, to_box: np.ndarray) -> np.ndarray:
-    """Unit vector (dx, dy) from one box centre to another (zero when the centres coincide)."""
+    """Unit vector (dx, dy) from one box centre to another (zero when the centres coincide); boxes broadcast."""
+    if from_box.ndim == 1 and to_box.ndim == 1:  # one pair: the same arithmetic on Python floats
+        a0, a1, a2, a3 = from_box.tolist()
+        b0, b1, b2, b3 = to_box.tolist()
+        dx, dy = (b0 + b2) / 2 - (a0 + a2) / 2, (b1 + b3) / 2 - (a1 + a3) / 2
+        n = math.sqrt(dx * dx + dy * dy) + 1e-6
+        return np.array([dx / n, dy / n])
     d = _centres(to_box) - _centres(from_box)
     return d / (np.linalg.norm(d, axis=-1, keepdims=True) + 1e-6)
 
@@ -171,7 +179,7 @@ def _direction(from_box: np.ndarray, to_box: np.ndarray) -> np.ndarray:
 def _warp_state(x: np.ndarray, box: np.ndarray) -> np.ndarray:
     """Filter state `x` moved onto `box`: centre, area and aspect from the box; velocities scaled with it."""
     z = _box_to_z(box)
-    k = np.sqrt(z[2] / x[2])  # x[2] > 0: the caller checked that x is a box
+    k = math.sqrt(float(z[2]) / float(x[2]))  # x[2] > 0: the caller checked that x is a box
     out = x.copy()
     out[:4] = z
     out[4:6] *= k          # the object's own image motion scales with its size (1 / depth)
