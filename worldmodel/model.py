@@ -25,6 +25,7 @@ from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+import shapely
 from shapely.geometry import Point
 
 from grid.observations import FrameObservations, Observation
@@ -426,10 +427,15 @@ class WorldModel:
     def best_matches_by_aoi(self) -> dict[str, dict[str, float]]:
         """eoi -> aoi -> the best P(match) among the objects inside that AOI."""
         out: dict[str, dict[str, float]] = {e: {} for e in self.descriptions}
-        for obj in self.objects.values():
-            pt = Point(float(obj.position[0]), float(obj.position[1]))
-            for a in self.knowledge.aois:
-                if not a.polygon.covers(pt):
+        objects = list(self.objects.values())
+        if not objects:
+            return out
+        xy = np.array([(float(o.position[0]), float(o.position[1])) for o in objects])
+        points = shapely.points(xy)
+        covered = [shapely.covers(a.polygon, points) for a in self.knowledge.aois]  # one call per AOI
+        for i, obj in enumerate(objects):
+            for a, inside in zip(self.knowledge.aois, covered):
+                if not inside[i]:
                     continue
                 for e in self.descriptions:
                     p = self.match(obj, e)[0]
