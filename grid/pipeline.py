@@ -163,6 +163,10 @@ class Grid:
         `process(frame)` then collects the results, `discard()` undoes them (see `Sandbox.run_ahead`)."""
         return self.sandbox.run_ahead(frame, self._jobs())
 
+    def prefetch(self, frame: Frame) -> bool:
+        """Let the tools start on a frame that `run_ahead` or `process` gets next (see `Sandbox.prefetch`)."""
+        return self.sandbox.prefetch(frame)
+
     def discard(self) -> None:
         """Undo the frame started by `run_ahead`, if it was not processed."""
         self.sandbox.discard()

@@ -9,8 +9,9 @@
 With a `Rewindable` environment (the built-in simulator) the next step and frame are made in a
 background thread while GRiD and the world model work on this frame, assuming the command stays, and
 GRiD's programs start on that next frame in the sandbox worker while the world model updates on this
-one (`Grid.run_ahead`). A new plan rewinds that step and undoes GRiD's run, tool state included, so
-the flight and every result are those made without it (`LoopSettings.step_ahead`).
+one (`Grid.run_ahead`); the worker has the next frame even earlier, while this frame's programs still
+run, so that CarNet starts on it (`Grid.prefetch`). A new plan rewinds that step and undoes GRiD's run,
+tool state included, so the flight and every result are those made without it (`LoopSettings.step_ahead`).
 
 Observers are composed around the loop (as Gymnasium composes wrappers around an Env): behaviour
 is added by adding one, never by a flag in here. They receive immutable values and may not change
@@ -253,6 +254,18 @@ class MissionLoop:
             self.env.restore(ahead.checkpoint)
 
     @staticmethod
+    def _prefetch(agent: Agent, ahead: _Ahead | None) -> None:
+        """Hand GRiD's tools the frame made ahead, once it is rendered, while the sandbox worker still runs this
+        frame's programs (`Grid.prefetch`: CarNet starts on it early; no result changes)."""
+        if ahead is None:
+            return
+        try:
+            _, frame, _ = ahead.step.result()
+        except Exception:  # noqa: BLE001 - the tick that takes the step makes it again, and shows the error
+            return
+        agent.grid.prefetch(frame)
+
+    @staticmethod
     def _grid_ahead(agent: Agent, ahead: _Ahead | None) -> _Ahead | None:
         """Start GRiD on the frame made ahead, once it is rendered: the sandbox worker runs its programs
         while the world model updates on this frame (a new plan discards them with the step)."""
@@ -278,6 +291,7 @@ class MissionLoop:
         t1 = time.perf_counter()
         following = self._ahead(dt, limit_s)
         try:
+            self._prefetch(agent, following)
             fo = agent.grid.process(frame)
             t2 = time.perf_counter()
             following = self._grid_ahead(agent, following)

@@ -220,6 +220,10 @@ class ToolState(Protocol):
 
     def restore(self, state: Any) -> None: ...
 
+    prefetching: bool
+
+    def prefetch(self, frame: Frame) -> bool: ...
+
 
 class Executor:
     """Compiles programs into restricted globals and runs them on frames (the part a worker holds)."""
@@ -235,6 +239,9 @@ class Executor:
         self._doubles = {name: self._wrap(name, impl, "trial") for name, impl in doubles.items()}
         self._own: dict[str, dict[str, Callable[..., Any]]] = {}  # program key -> its own stateful tools
         self.programs: dict[str, CompiledProgram] = {}
+        self.between_tools: Callable[[], None] | None = None
+        """Called after each tool call that ran (not one the memo answered), where the timer cannot stop it:
+        the worker looks there for a frame to prefetch (`prefetch`) while a program works on this one."""
 
     # ----------------------------------------------------------------------------------- tools
     def _wrap(self, name: str, impl: Callable[..., Any], scope: str = "") -> Callable[..., Any]:
@@ -267,6 +274,12 @@ class Executor:
             finally:
                 state.in_tool -= shared
                 state.tool_seconds[name] = state.tool_seconds.get(name, 0.0) + time.perf_counter() - t0
+            if self.between_tools is not None:
+                state.in_tool += 1  # the timer waits for it as for a shared tool
+                try:
+                    self.between_tools()
+                finally:
+                    state.in_tool -= 1
             if state.expired:
                 raise SandboxTimeout()
             state.memo[key] = (out, args, kwargs)  # the arguments stay alive: their ids stay unique
@@ -282,12 +295,28 @@ class Executor:
         return call
 
     def warm_up(self) -> None:
-        """Call `find` once on a synthetic frame (starting the tools' threads and pools), then forget it."""
+        """Call `find` on a synthetic frame, and on a second one prefetched (`prefetching`), so that the tools'
+        threads and pools start now, the prefetching ones' too (before the worker caps its memory); then forget
+        them."""
         try:
             self._tools["find"](trial_frame(*WARM_UP_FRAME), "car")
+            if self.prefetching:
+                ahead = trial_frame(*WARM_UP_FRAME)
+                self.prefetch(ahead)
+                self._tools["find"](ahead, "car")  # waits for the prefetch's own thread
         except Exception:  # noqa: BLE001 - a backend may need more than a synthetic frame
             pass
         self.begin_frame()
+
+    @property
+    def prefetching(self) -> bool:
+        """Whether a tool can start its work on a frame before programs get it (`prefetch`)."""
+        return self._kit is not None and self._kit.prefetching
+
+    def prefetch(self, frame: Frame) -> bool:
+        """Let the tools start their work on a frame that programs get next (`tools.toolkit.prefetches`), on
+        their own threads; what the tools return does not change. Whether any tool did."""
+        return self._kit is not None and self._kit.prefetch(frame)
 
     def _on_alarm(self, signum: int, frame: Any) -> None:
         if not self.state.armed:

@@ -120,6 +120,12 @@ class Sandbox:
         to be killed while it runs such a frame is restarted and counted as any other (`restarts`)."""
         return self._worker.run_ahead(frame, jobs) if self._worker is not None else False
 
+    def prefetch(self, frame: Frame) -> bool:
+        """Hand the worker a frame the caller will run next, so that its tools start on it while it runs the
+        frame before (`WorkerProcess.prefetch`); results do not change. False, and nothing done, without a
+        worker (`isolation="none"`), before the first frame, or with `prefetch` off."""
+        return self._worker.prefetch(frame) if self._worker is not None else False
+
     def discard(self) -> None:
         """Undo the frame started by `run_ahead`, if its results were not read."""
         if self._worker is not None:
@@ -130,3 +136,8 @@ class Sandbox:
         """Frames started by `run_ahead`, and how many of them were undone."""
         w = self._worker
         return (w.frames_ahead, w.frames_discarded) if w is not None else (0, 0)
+
+    @property
+    def frames_prefetched(self) -> int:
+        """Frames handed to the worker's tools early (`prefetch`)."""
+        return self._worker.frames_prefetched if self._worker is not None else 0

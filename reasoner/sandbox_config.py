@@ -21,6 +21,8 @@ class SandboxConfig(BaseModel):
     trace: bool = Field(False, description="record every tool call and its result in ExecResult.calls (debugging)")
     confine: bool = Field(True, description="the worker gives up writing files, sockets and new processes "
                                            "(seccomp) where the kernel allows; README, 'The sandbox'")
+    prefetch: bool = Field(True, description="the next frame reaches the worker while it still runs this one, so "
+                           "that tools which can (CarNet) start on it early; results are the same either way")
 
 
 # ------------------------------------------------------------------------------ the executor

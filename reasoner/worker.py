@@ -18,6 +18,7 @@ import resource
 import signal
 import sys
 import traceback
+from collections import deque
 from multiprocessing.connection import Client, Connection
 from typing import Any
 
@@ -26,8 +27,8 @@ from tools.registry import Registry
 
 from . import wire
 from .confine import confine
-from .executor import ExecResult, error_message
-from .framebuffer import FrameReader
+from .executor import ExecResult, Executor, error_message
+from .framebuffer import PREFETCHED, FrameReader
 from .program import ProgramError
 from .sandbox_config import KEY_ENV, MAX_MESSAGE_CHARS, MAX_RESULT_BYTES, MAX_TRACE_BYTES, MEMORY_HIGH_FRACTION
 from .sandbox_tools import build_executor
@@ -71,13 +72,58 @@ def _without_cwd() -> None:
     sys.path[:] = [p for p in sys.path if p and os.path.realpath(p) != cwd]
 
 
+class _Inbox:
+    """The parent's requests, in order, with frames to prefetch taken as soon as they come: between two tool
+    calls of the frame that runs (`Executor.between_tools`), so that the tools start on the next frame while
+    this one's programs go on (`Executor.prefetch`), or else before the next request."""
+
+    def __init__(self, conn: Connection, ex: Executor, reader: FrameReader) -> None:
+        self.conn, self.ex, self.reader = conn, ex, reader
+        self.early: deque[Any] = deque()  # requests read while looking for a prefetch
+        self.prefetched: Frame | None = None
+
+    def _prefetch(self, msg: Any) -> None:
+        """Copy the frame out and let the tools start on it; a tool that fails to is only work not done early."""
+        self.prefetched = None
+        self.prefetched = self.reader.read(msg[1])
+        try:
+            self.ex.prefetch(self.prefetched)
+        except Exception:  # noqa: BLE001
+            pass
+
+    def between_tools(self) -> None:
+        """Take a prefetch waiting on the connection (other requests wait for their turn)."""
+        try:
+            while not self.early and self.conn.poll(0):
+                msg = self.conn.recv()
+                if msg[0] == "prefetch":
+                    self._prefetch(msg)
+                else:
+                    self.early.append(msg)
+        except (EOFError, OSError):
+            pass  # the parent is gone: the next `next()` finds out
+        except Exception:  # noqa: BLE001 - never the running program's error; the frame is sent again if needed
+            self.prefetched = None
+
+    def next(self) -> Any:
+        """The next request (EOFError when the parent is gone)."""
+        while True:
+            msg = self.early.popleft() if self.early else self.conn.recv()
+            if msg[0] != "prefetch":
+                return msg
+            self._prefetch(msg)
+
+
 def worker_main(conn: Connection) -> None:
     """The worker process: receive the tool configuration, build and warm up the toolkit, cap memory, serve."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's business
-    reader: FrameReader | None = None
     try:
-        tools, resources, config, frames_fd = conn.recv()
+        tools, resources, config, frames_fds = conn.recv()
         ex = build_executor(tools, resources, config)
+        inbox = _Inbox(conn, ex, FrameReader(frames_fds))
+        prefetching = config.prefetch and ex.prefetching
+        if prefetching:
+            ex.between_tools = inbox.between_tools
         ex.warm_up()  # start the tools' threads and pools before the cap
         _without_cwd()
         base = _vm_size_bytes()
@@ -89,12 +135,12 @@ def worker_main(conn: Connection) -> None:
         _send(conn, ("failed", f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=5)}"[:MAX_MESSAGE_CHARS * 8]),
               MAX_RESULT_BYTES)
         return
-    _send(conn, ("ready", (os.getpid(), confinement, ex.rewindable)), max_bytes)
+    _send(conn, ("ready", (os.getpid(), confinement, ex.rewindable, prefetching)), max_bytes)
     last: Frame | None = None
     before: tuple[object, Frame | None] | None = None  # the tool state from before a frame sent ahead
     while True:
         try:
-            msg = conn.recv()
+            msg = inbox.next()
         except EOFError:
             return
         op = msg[0]
@@ -114,9 +160,12 @@ def worker_main(conn: Connection) -> None:
             if sent is None:  # more jobs on the last frame: its tool results are reused
                 frame = last
             else:
-                if reader is None:
-                    reader = FrameReader(frames_fd)
-                frame = reader.read(sent)
+                if sent == PREFETCHED:
+                    if inbox.prefetched is None:
+                        raise SystemExit("the parent sent a prefetched frame this worker does not have")
+                    frame = inbox.prefetched
+                else:
+                    frame = inbox.reader.read(sent)
                 ex.begin_frame(frame)
                 last = frame
             for i, (key, query) in enumerate(jobs):

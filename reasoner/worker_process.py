@@ -31,7 +31,7 @@ from tools.toolkit import ToolConfig, ToolResources
 from . import wire
 from .confine import Confinement
 from .executor import ExecResult
-from .framebuffer import FrameWriter
+from .framebuffer import PREFETCHED, FrameMessage, FrameWriter
 from .program import EOIQuery, Program, ProgramError
 from .sandbox_config import (KEY_ENV, KILL_WAIT_S, MAX_RESULT_BYTES, MAX_TRACE_BYTES, RELOAD_TIMEOUT_S,
                              RESET_TIMEOUT_S, STOP_GRACE_S, TRIAL_STEPS, WIRE_SLACK_BYTES, WORKER_START_TIMEOUT_S,
@@ -71,7 +71,7 @@ class WorkerLaunch:
         env = {**WORKER_THREAD_ENV, **os.environ, KEY_ENV: key.hex(), "PYTHONPATH": path}
         self.proc: subprocess.Popen[bytes] = subprocess.Popen(
             [sys.executable, "-P", "-m", WORKER_MODULE, address], env=env, stdin=subprocess.DEVNULL,
-            pass_fds=(self.frames.fd,))
+            pass_fds=self.frames.fds)
 
     def connect(self) -> Connection:
         """Wait for the worker to connect (`SandboxError` after WORKER_START_TIMEOUT_S); the socket file goes."""
@@ -130,8 +130,12 @@ class WorkerProcess:
         self._launch = launch  # a worker started ahead, adopted by the first start
         self._ahead: _SentAhead | None = None  # a frame sent ahead (run_ahead) whose results are not read yet
         self.rewindable = False  # the current worker can save and put back its tools' state (run_ahead)
+        self.prefetching = False  # the current worker's tools can start on a frame early (prefetch)
         self.frames_ahead = 0  # frames sent ahead, and how many of them were undone
         self.frames_discarded = 0
+        self._prefetched: tuple[Frame, Connection] | None = None  # the last frame sent to prefetch, and where
+        self._prefetch_slot = 2  # the frame buffer's slot it went through (1 and 2 in turn)
+        self.frames_prefetched = 0
 
     # ------------------------------------------------------------------------------ lifecycle
     def _start(self) -> None:
@@ -146,7 +150,7 @@ class WorkerProcess:
             self._kill()
             raise
         self._conn = parent
-        parent.send((self.tools, self.resources, self.config, self._frames.fd))
+        parent.send((self.tools, self.resources, self.config, self._frames.fds))
         if not parent.poll(WORKER_START_TIMEOUT_S):
             self._kill()
             raise SandboxError(f"the sandbox worker did not start within {WORKER_START_TIMEOUT_S:g} s")
@@ -158,7 +162,7 @@ class WorkerProcess:
         if status != "ready":
             self._kill()
             raise SandboxError(f"the sandbox worker could not build the tools: {info}")
-        self.confinement, self.rewindable = info[1], info[2]
+        self.confinement, self.rewindable, self.prefetching = info[1], info[2], info[3]
         if self.programs:
             self._request(("load", dict(self.programs)), RELOAD_TIMEOUT_S)
 
@@ -314,6 +318,32 @@ class WorkerProcess:
         self._lost(f"replaced after a frame: {replace_reason}")
         return False
 
+    def prefetch(self, frame: Frame) -> bool:
+        """Send a frame that the caller will run next (`run_ahead` or `run_frame`) so that the worker's tools
+        start their work on it (`Toolkit.prefetch`) while the worker still runs the frame before: the worker
+        takes it between two tool calls. No answer comes back, and nothing a program sees changes. False,
+        and nothing sent, when `SandboxConfig.prefetch` is off, no worker is running yet or its tools have
+        no use for a frame early (`Toolkit.prefetching`)."""
+        conn = self._conn
+        if not self.prefetching or conn is None or not self._alive():
+            return False
+        assert self._frames is not None
+        self._prefetch_slot = 3 - self._prefetch_slot  # the other prefetch slot: the last one may not be read yet
+        try:
+            conn.send(("prefetch", self._frames.write(frame, self._prefetch_slot)))
+        except OSError:
+            return False  # the next request finds the worker gone
+        self._prefetched = (frame, conn)
+        self.frames_prefetched += 1
+        return True
+
+    def _frame_message(self, frame: Frame, conn: Connection) -> FrameMessage | str:
+        """What to send for a frame to run: PREFETCHED if this worker has it already, else the frame."""
+        assert self._frames is not None
+        if self._prefetched is not None and self._prefetched[0] is frame and self._prefetched[1] is conn:
+            return PREFETCHED
+        return self._frames.write(frame)
+
     def run_ahead(self, frame: Frame, jobs: Sequence[tuple[str, EOIQuery]]) -> bool:
         """Send a frame's jobs now, while the caller works on; `run_frame` with the same frame and jobs reads
         their results, `discard` undoes them (the worker saves its tools' state first). False, and nothing
@@ -328,7 +358,7 @@ class WorkerProcess:
         assert self._frames is not None
         self._busy = True
         try:
-            conn.send(("frame", self._frames.write(frame), list(jobs), True))
+            conn.send(("frame", self._frame_message(frame, conn), list(jobs), True))
         except OSError:
             self._lost()
             return False
@@ -386,7 +416,7 @@ class WorkerProcess:
                 pass  # sent already: read its answers
             else:
                 try:
-                    conn.send(("frame", self._frames.write(frame) if fresh else None, todo, False))
+                    conn.send(("frame", self._frame_message(frame, conn) if fresh else None, todo, False))
                 except OSError:
                     self._lost()
                     continue  # a new worker gets the frame

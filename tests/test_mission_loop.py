@@ -201,8 +201,8 @@ def test_stepping_ahead_changes_nothing_but_the_wall_time(tmp_path: Path) -> Non
     assert log.count("checkpoint") == a["frames"] - 1  # every tick but the last made the next one ahead
     assert log.count("restore") == len(plans) - 1  # each new plan after the first rewound one step
     # GRiD ran every frame made ahead, and each rewind undid its run too
-    assert a["frames_ahead"] == {"run": a["frames"] - 1, "undone": len(plans) - 1}
-    assert b["frames_ahead"] == {"run": 0, "undone": 0}
+    assert a["frames_ahead"] == {"run": a["frames"] - 1, "undone": len(plans) - 1, "prefetched": 0}  # oracles
+    assert b["frames_ahead"] == {"run": 0, "undone": 0, "prefetched": 0}
     assert len(plans) >= 3
 
     def timeless(events: list[dict]) -> list[dict]:
@@ -211,6 +211,26 @@ def test_stepping_ahead_changes_nothing_but_the_wall_time(tmp_path: Path) -> Non
     assert timeless(_events(tmp_path / "ahead")) == timeless(_events(tmp_path / "in-turn"))
     assert {k: v for k, v in a.items() if k not in WALL} == {k: v for k, v in b.items() if k not in WALL}
     assert (tmp_path / "ahead" / "report.json").read_text() == (tmp_path / "in-turn" / "report.json").read_text()
+
+
+def test_prefetching_the_next_frame_changes_nothing_but_the_wall_time(tmp_path: Path) -> None:
+    """With the default perception the sandbox worker gets each next frame while it still runs this frame's
+    programs, and CarNet starts on it (`Grid.prefetch`): with and without that, the same events, metrics and
+    report."""
+    scenario = _scenario(15.0)
+    on = PRESETS["neusis"].model_copy(update={"stop_when_all_reported": False})
+    off = on.model_copy(update={"sandbox": on.sandbox.model_copy(update={"prefetch": False})})
+    a = MissionRunner(scenario, on, tmp_path / "on", cache_dir=str(tmp_path / "c")).run()
+    b = MissionRunner(scenario, off, tmp_path / "off", cache_dir=str(tmp_path / "c")).run()
+    assert a["status"] == b["status"] == "time_limit" and a["frames"] == b["frames"] == 30
+    assert a["frames_ahead"]["prefetched"] == a["frames"] - 1  # every frame made ahead (a rewind's, undone)
+    assert b["frames_ahead"]["prefetched"] == 0
+
+    def timeless(events: list[dict]) -> list[dict]:
+        return [{k: v for k, v in e.items() if k not in ("grid_ms", "config", "source", "attempts")} for e in events]
+    assert timeless(_events(tmp_path / "on")) == timeless(_events(tmp_path / "off"))
+    assert {k: v for k, v in a.items() if k not in WALL} == {k: v for k, v in b.items() if k not in WALL}
+    assert (tmp_path / "on" / "report.json").read_text() == (tmp_path / "off" / "report.json").read_text()
 
 
 @pytest.mark.slow

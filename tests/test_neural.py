@@ -61,6 +61,28 @@ def test_neural_backends_run_on_a_frame(tiny_weights: Path, frame) -> None:
     assert len(runtimes) == 1
 
 
+def test_a_prefetched_frame_gives_the_instances_of_one_analysed_in_turn(real_frame) -> None:
+    """`Toolkit.prefetch` starts the shipped CarNet on a frame on its runtime's thread; `find` and the rest then
+    wait for it and get the same instances, bit for bit, as a runtime that analysed the frame itself."""
+    from dataclasses import replace
+
+    prefetched, plain = Toolkit(ToolConfig(backends=NEURAL)), Toolkit(ToolConfig(backends=NEURAL))
+    frames = [real_frame, replace(real_frame, index=1), replace(real_frame, index=2)]
+    assert prefetched.prefetch(frames[0]) and prefetched.prefetch(frames[1])
+    rt = next(iter(prefetched.resources.shared.values()))
+    got = []
+    for f in frames:  # the third is analysed in turn
+        mine, theirs = rt.analyse(f), next(iter(plain.resources.shared.values())).analyse(f)
+        got.append(mine)
+        assert len(mine) == len(theirs) > 0
+        for a, b in zip(mine, theirs):
+            assert a.box == b.box and a.score == b.score
+            assert np.array_equal(a.mask, b.mask) and a.features.tobytes() == b.features.tobytes()
+    assert [d.box for d in prefetched.find(frames[2], "car")] == [d.box for d in plain.find(frames[2], "car")]
+    assert rt.analyse(frames[2]) is got[2] and rt.analyse(frames[1]) is got[1]  # remembered, not run again
+    assert rt.analyse(frames[0]) is not got[0]  # two frames are kept: the third pushed the first out
+
+
 def test_missing_or_foreign_weights_fail_clearly(tmp_path: Path) -> None:
     with pytest.raises(WeightsError, match=str(tmp_path / "carnet.pt")):
         Toolkit(ToolConfig(backends={"find": "neural"}), ToolResources(weights_dir=tmp_path))

@@ -283,3 +283,48 @@ def test_a_backend_whose_state_cannot_be_saved_turns_running_ahead_off(real_fram
         assert not sb.run_ahead(real_frame, [("p", QUERY)]) and sb.frames_ahead == (0, 0)
         (res,) = sb.run_frame(real_frame, [("p", QUERY)])
         assert res.ok and res.candidates and res.candidates[0].track_id == 1
+
+
+def test_a_frame_prefetched_reaches_the_tools_between_two_tool_calls_of_the_frame_before(real_frame) -> None:
+    """`prefetch` hands the worker the next frame while it still runs this one: the worker takes it between two
+    tool calls of the running program and lets the tools start on it (`Toolkit.prefetch`), and the frame then
+    run as PREFETCHED is that frame. The detections are those of a sandbox without prefetching."""
+    from dataclasses import replace
+
+    from tools.toolkit import ToolConfig
+
+    tools = ToolConfig(modules=["tests.prefetch_plugin_tools"], backends={"find": "prefetching"})
+    code = program("slow = find(frame, 'slow car')",
+                   "now = find(frame, 'car')",
+                   "return [Candidate(d, project_to_3d(frame, d, 'bbox_center')) for d in slow + now]")
+    frames = [real_frame, replace(real_frame, index=real_frame.index + 1)]
+    jobs = [("p", QUERY)]
+
+    def labels(results) -> list[tuple[str, tuple[float, ...]]]:
+        (r,) = results
+        assert r.ok, r.error
+        return [(c.detection.label, c.detection.box) for c in r.candidates]
+
+    with Sandbox(tools, config=SandboxConfig(time_budget_ms=10000)) as sb:
+        assert not sb.prefetch(frames[0])  # no worker running yet: nothing to hand it to
+        assert sb.load({"p": code}) == {"p": None}
+        first = labels(sb.run_frame(frames[0], jobs))
+        assert sb.run_ahead(frames[0], jobs)
+        assert sb.prefetch(frames[1])  # sent while the worker runs frames[0]
+        during = labels(sb.run_frame(frames[0], jobs))
+        second = labels(sb.run_frame(frames[1], jobs))
+        assert sb.restarts == 0
+    n = len(first) // 2
+    (before,) = {lab for lab, _ in first}  # "late/K": K frames prefetched so far (the worker's warm-up one)
+    k = int(before.split("/")[1])
+    assert n > 0 and before == f"late/{k}"
+    # the slow call ran before the prefetch was taken, the next one after it: between the two tool calls
+    assert {lab for lab, _ in during[:n]} == {f"late/{k}"} and {lab for lab, _ in during[n:]} == {f"late/{k + 1}"}
+    assert {lab for lab, _ in second} == {f"early/{k + 1}"}  # the frame run is the one the tools had early
+
+    with Sandbox(tools, config=SandboxConfig(time_budget_ms=10000, prefetch=False)) as sb:
+        assert sb.load({"p": code}) == {"p": None}
+        sb.run_frame(frames[0], jobs)
+        assert not sb.prefetch(frames[1])
+        plain = labels(sb.run_frame(frames[1], jobs))
+    assert [box for _, box in plain] == [box for _, box in second]

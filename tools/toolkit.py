@@ -10,6 +10,8 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from mission.frame import Frame
+
 from .registry import BackendSpec, Registry, RegistryError
 
 #: Where the shipped perception weights live.
@@ -88,6 +90,12 @@ def stateful_backends_rewind(impl: object) -> bool:
     return callable(getattr(impl, "snapshot", None)) and callable(getattr(impl, "restore", None))
 
 
+def prefetches(impl: object) -> bool:
+    """A backend instance with `prefetch(frame)`: work it can start on a frame before a program calls it, on a
+    thread of its own, without changing what the tool returns for the frame (CarNet's network pass)."""
+    return callable(getattr(impl, "prefetch", None))
+
+
 class Toolkit:
     """The tools as programs call them: `toolkit.find(frame, "car")`, or `toolkit.namespace()`."""
 
@@ -147,6 +155,19 @@ class Toolkit:
     def namespace(self) -> dict[str, Callable[..., Any]]:
         """Every tool by name, bound to its backend: what a generated program may call."""
         return dict(self._bound)
+
+    @property
+    def prefetching(self) -> bool:
+        """Whether any backend can start its work on a frame early (`prefetches`)."""
+        return any(prefetches(impl) for impl in self._bound.values())
+
+    def prefetch(self, frame: Frame) -> bool:
+        """Let every backend that can (`prefetches`) start its work on a frame that programs will get next;
+        whether any did."""
+        started = [impl for impl in self._bound.values() if prefetches(impl)]
+        for impl in started:
+            impl.prefetch(frame)  # type: ignore[attr-defined]
+        return bool(started)
 
     def reset(self) -> None:
         """Forget per-mission state (tracks) in every backend that keeps some."""

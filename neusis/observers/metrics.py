@@ -128,9 +128,11 @@ def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: f
 
 
 def _frames_ahead(end: RunEnd) -> dict[str, int]:
-    """Frames GRiD started ahead of the loop's decision (`Grid.run_ahead`), and how many a new plan undid."""
-    run, undone = end.agent.grid.sandbox.frames_ahead if end.agent is not None else (0, 0)
-    return {"run": run, "undone": undone}
+    """Frames GRiD started ahead of the loop's decision (`Grid.run_ahead`), how many a new plan undid, and how
+    many reached the tools earlier still (`Grid.prefetch`)."""
+    sandbox = end.agent.grid.sandbox if end.agent is not None else None
+    run, undone = sandbox.frames_ahead if sandbox is not None else (0, 0)
+    return {"run": run, "undone": undone, "prefetched": sandbox.frames_prefetched if sandbox is not None else 0}
 
 
 def oracle_bound(scenario: Scenario, world: ResolvedWorld, end: RunEnd,

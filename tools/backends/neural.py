@@ -44,6 +44,10 @@ class _Neural:
             resources.shared[key] = rt
         self.runtime: CarNetRuntime = resources.shared[key]
 
+    def prefetch(self, frame: Frame) -> None:
+        """Start CarNet on a frame before a program asks (`Toolkit.prefetch`); the four backends share the run."""
+        self.runtime.prefetch(frame)
+
 
 def _scored(probs: dict[str, float], wanted: list[str]) -> ScoredLabels:
     """The probe's probabilities restricted to the labels asked for (uniform when it knows none)."""

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import threading
 import warnings
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -108,7 +110,11 @@ class _Probe:
 
 
 class CarNetRuntime:
-    """A loaded CarNet with its linear probes; `analyse(frame)` gives the car instances of a frame."""
+    """A loaded CarNet with its linear probes; `analyse(frame)` gives the car instances of a frame.
+
+    `prefetch(frame)` starts that work on a thread of its own and returns at once, so that a frame's network
+    pass runs while the caller still works on the frame before; `analyse` of that frame then waits for it.
+    The instances are the same either way (the same function of the frame); the last two frames are kept."""
 
     def __init__(self, state: dict[str, Any], device: str = "cpu", threshold: float = 0.5,
                  min_pixels: int = 12, depth_edge_rel: float = 0.04, int8_of: Path | None = None) -> None:
@@ -130,7 +136,37 @@ class CarNetRuntime:
         self.probes = {name: _Probe(tuple(p["labels"]), np.asarray(p["weight"], np.float32),
                                     np.asarray(p["bias"], np.float32)) for name, p in state["probes"].items()}
         self.threshold, self.min_pixels, self.depth_edge_rel = threshold, min_pixels, depth_edge_rel
-        self._last: tuple[Frame, list[Instance]] | None = None
+        self._recent: list[tuple[Frame, Future[list[Instance]]]] = []  # newest last, at most KEPT
+        self._lock = threading.Lock()
+        self._ahead: ThreadPoolExecutor | None = None  # started by the first prefetch
+
+    #: How many frames' instances `analyse` keeps (the frame a program works on and the one prefetched).
+    KEPT = 2
+
+    def _future(self, frame: Frame) -> tuple[Future[list[Instance]], bool]:
+        """The frame's entry (the oldest forgotten when it is new), and whether the caller must compute it."""
+        with self._lock:
+            for f, fut in self._recent:
+                if f is frame:
+                    return fut, False
+            fut = Future()
+            fut.set_running_or_notify_cancel()
+            self._recent = (self._recent + [(frame, fut)])[-self.KEPT:]
+            return fut, True
+
+    def _fill(self, fut: Future[list[Instance]], frame: Frame) -> None:
+        try:
+            fut.set_result(self._instances(frame))
+        except BaseException as exc:  # noqa: BLE001 - handed to whoever waits for the frame
+            fut.set_exception(exc)
+
+    def prefetch(self, frame: Frame) -> None:
+        """Start analysing the frame on the runtime's own thread and return (nothing to do if it is known)."""
+        fut, mine = self._future(frame)
+        if mine:
+            if self._ahead is None:
+                self._ahead = ThreadPoolExecutor(1, thread_name_prefix="carnet-ahead")
+            self._ahead.submit(self._fill, fut, frame)
 
     @torch.inference_mode()
     def _forward(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
@@ -145,9 +181,17 @@ class CarNetRuntime:
         return prob, feats[0, :, : (h + 1) // 2, : (w + 1) // 2].cpu().numpy()
 
     def analyse(self, frame: Frame) -> list[Instance]:
-        """Car instances of the frame, best first (computed once per frame and remembered)."""
-        if self._last is not None and self._last[0] is frame:
-            return self._last[1]
+        """Car instances of the frame, best first (computed once per frame and remembered; waited for when
+        `prefetch` started them)."""
+        fut, mine = self._future(frame)
+        if mine:
+            self._fill(fut, frame)
+        if fut.exception() is not None:  # waits for a prefetch; a failure is not kept: the next call tries again
+            with self._lock:
+                self._recent = [(f, x) for f, x in self._recent if x is not fut]
+        return fut.result()
+
+    def _instances(self, frame: Frame) -> list[Instance]:
         prob, feats = self._forward(frame)
         cut = depth_edges(frame.depth, self.depth_edge_rel)
         fg = (prob > self.threshold) & ~cut
@@ -169,7 +213,6 @@ class CarNetRuntime:
             out.append(Instance(mask, (float(x), float(y), float(x + bw), float(y + bh)),
                                 float(prob[y:y + bh, x:x + bw][inside].mean()), pooled.astype(np.float32)))
         out.sort(key=lambda i: -i.score)
-        self._last = (frame, out)
         return out
 
     def classify(self, instance: Instance, probe: str) -> dict[str, float]:
