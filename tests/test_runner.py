@@ -87,7 +87,7 @@ def test_a_run_leaves_every_file(run_dir) -> None:
     assert 0 <= cpu["kernel"] <= cpu["total"]
     tools = metrics["tool_s"]  # the tools component split by tool (the default programs call all six)
     assert set(tools) == {"find", "segment", "project_to_3d", "classify_object_attributes", "classify_object_types",
-                          "track"} and tools["find"] == max(tools.values())  # CarNet runs inside find
+                          "track"} and tools["find"] == max(tools.values())  # CarNet: in find, or find waits for it
     assert sum(tools.values()) <= metrics["component_s"]["tools"] + 0.05
     tracking = metrics["tracking"]  # every observation of every frame was scored against the true cars
     assert tracking["obs"] == sum(e["observations"] for e in events if e["event"] == "frame") > 0
