@@ -163,6 +163,11 @@ class Grid:
         `process(frame)` then collects the results, `discard()` undoes them (see `Sandbox.run_ahead`)."""
         return self.sandbox.run_ahead(frame, self._jobs())
 
+    @property
+    def can_prefetch(self) -> bool:
+        """Whether `prefetch` would hand a frame to tools that can use it (see `Sandbox.can_prefetch`)."""
+        return self.sandbox.can_prefetch
+
     def prefetch(self, frame: Frame) -> bool:
         """Let the tools start on a frame that `run_ahead` or `process` gets next (see `Sandbox.prefetch`)."""
         return self.sandbox.prefetch(frame)

@@ -254,10 +254,12 @@ class MissionLoop:
             self.env.restore(ahead.checkpoint)
 
     @staticmethod
-    def _prefetch(agent: Agent, ahead: _Ahead | None) -> None:
+    def _prefetch(agent: Agent, running: bool, ahead: _Ahead | None) -> None:
         """Hand GRiD's tools the frame made ahead, once it is rendered, while the sandbox worker still runs this
-        frame's programs (`Grid.prefetch`: CarNet starts on it early; no result changes)."""
-        if ahead is None:
+        frame's programs (`Grid.prefetch`: CarNet starts on it early; no result changes). Only when this frame
+        already runs in the worker (`running`) and its tools can use the frame: else waiting for the render
+        would only hold this frame back."""
+        if ahead is None or not running or not agent.grid.can_prefetch:
             return
         try:
             _, frame, _ = ahead.step.result()
@@ -286,12 +288,13 @@ class MissionLoop:
                 made = ahead.step.result()
             except Exception:  # noqa: BLE001 - made again below, where the error shows as it would have
                 self._rewind(ahead)
+        running = made is not None and ahead is not None and ahead.grid is not None  # GRiD started on it
         step, frame, render_s = made if made is not None else self._step(dt, limit_s)
         self._frames += 1
         t1 = time.perf_counter()
         following = self._ahead(dt, limit_s)
         try:
-            self._prefetch(agent, following)
+            self._prefetch(agent, running, following)
             fo = agent.grid.process(frame)
             t2 = time.perf_counter()
             following = self._grid_ahead(agent, following)

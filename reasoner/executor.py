@@ -298,14 +298,16 @@ class Executor:
         """Call `find` on a synthetic frame, and on a second one prefetched (`prefetching`), so that the tools'
         threads and pools start now, the prefetching ones' too (before the worker caps its memory); then forget
         them."""
-        try:
-            self._tools["find"](trial_frame(*WARM_UP_FRAME), "car")
-            if self.prefetching:
-                ahead = trial_frame(*WARM_UP_FRAME)
-                self.prefetch(ahead)
-                self._tools["find"](ahead, "car")  # waits for the prefetch's own thread
-        except Exception:  # noqa: BLE001 - a backend may need more than a synthetic frame
-            pass
+        for ahead in (False, True):
+            if ahead and not (self.config.prefetch and self.prefetching):
+                break
+            try:
+                frame = trial_frame(*WARM_UP_FRAME)
+                if ahead:
+                    self.prefetch(frame)
+                self._tools["find"](frame, "car")  # with a prefetch, it waits for the prefetch's own thread
+            except Exception:  # noqa: BLE001 - a backend may need more than a synthetic frame
+                pass
         self.begin_frame()
 
     @property

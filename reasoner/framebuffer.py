@@ -5,8 +5,8 @@ small fields; the worker copies them out into read-only arrays. About 0.1 ms for
 instead of pickling ~0.8 MB through a socket. The files have no name (memfds, or temporary files
 unlinked at once): the worker inherits their descriptors, and nothing is left behind however the
 parent ends, even when it is killed. There are `SLOTS` of them: frames sent to be run go through
-slot 0, frames sent early for the tools to prefetch through slots 1 and 2 in turn, so that a frame
-is never overwritten before the worker has copied it out (see `WorkerProcess.prefetch`).
+slot 0, frames sent early for the tools to prefetch through slots 1 and 2 in turn; `WorkerProcess`
+writes a prefetch slot again only once the worker's answer to a later frame shows it read the last one.
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ _ARRAYS = ("rgb", "depth", "seg")
 
 #: Shared memory files per worker: one for frames to run, two for frames to prefetch (used in turn).
 SLOTS = 3
-#: A frame message's stand-in meaning "the frame prefetched last" (`WorkerProcess.prefetch`).
+#: Marks a frame to run that went to the worker as a prefetch: (PREFETCHED, n, prefetch n's message)
+#: (`WorkerProcess.prefetch`).
 PREFETCHED = "prefetched"
 
 

@@ -120,10 +120,16 @@ class Sandbox:
         to be killed while it runs such a frame is restarted and counted as any other (`restarts`)."""
         return self._worker.run_ahead(frame, jobs) if self._worker is not None else False
 
+    @property
+    def can_prefetch(self) -> bool:
+        """Whether a worker runs whose tools can start on a frame early (`prefetch` on, a backend with
+        `prefetch`): what `prefetch` needs."""
+        return self._worker is not None and self._worker.can_prefetch
+
     def prefetch(self, frame: Frame) -> bool:
         """Hand the worker a frame the caller will run next, so that its tools start on it while it runs the
         frame before (`WorkerProcess.prefetch`); results do not change. False, and nothing done, without a
-        worker (`isolation="none"`), before the first frame, or with `prefetch` off."""
+        worker (`isolation="none"`), before a worker has started, or with `prefetch` off."""
         return self._worker.prefetch(frame) if self._worker is not None else False
 
     def discard(self) -> None:
@@ -139,5 +145,5 @@ class Sandbox:
 
     @property
     def frames_prefetched(self) -> int:
-        """Frames handed to the worker's tools early (`prefetch`)."""
+        """Frames run from a prefetch (`prefetch`, then `run_ahead` or `run_frame` of the same frame)."""
         return self._worker.frames_prefetched if self._worker is not None else 0

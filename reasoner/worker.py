@@ -80,16 +80,27 @@ class _Inbox:
     def __init__(self, conn: Connection, ex: Executor, reader: FrameReader) -> None:
         self.conn, self.ex, self.reader = conn, ex, reader
         self.early: deque[Any] = deque()  # requests read while looking for a prefetch
-        self.prefetched: Frame | None = None
+        self.prefetched: tuple[int, Frame] | None = None  # the last prefetch's number and frame
 
     def _prefetch(self, msg: Any) -> None:
-        """Copy the frame out and let the tools start on it; a tool that fails to is only work not done early."""
+        """Copy the frame out and let the tools start on it. Any failure only leaves work undone early: the
+        frame's run reads it again (`frame`)."""
         self.prefetched = None
-        self.prefetched = self.reader.read(msg[1])
         try:
-            self.ex.prefetch(self.prefetched)
+            frame = self.reader.read(msg[1])
+            self.prefetched = (msg[2], frame)
+            self.ex.prefetch(frame)
         except Exception:  # noqa: BLE001
             pass
+
+    def frame(self, sent: Any) -> Frame:
+        """The frame a "frame" request names: read from its slot, or prefetch n's copy for (PREFETCHED, n,
+        message), read again from that message when the copy is missing."""
+        if isinstance(sent, tuple) and sent[0] == PREFETCHED:
+            _, n, sent = sent
+            if self.prefetched is not None and self.prefetched[0] == n:
+                return self.prefetched[1]
+        return self.reader.read(sent)
 
     def between_tools(self) -> None:
         """Take a prefetch waiting on the connection (other requests wait for their turn)."""
@@ -102,8 +113,8 @@ class _Inbox:
                     self.early.append(msg)
         except (EOFError, OSError):
             pass  # the parent is gone: the next `next()` finds out
-        except Exception:  # noqa: BLE001 - never the running program's error; the frame is sent again if needed
-            self.prefetched = None
+        except Exception:  # noqa: BLE001 - never the running program's error; `next()` meets it again
+            pass
 
     def next(self) -> Any:
         """The next request (EOFError when the parent is gone)."""
@@ -160,12 +171,7 @@ def worker_main(conn: Connection) -> None:
             if sent is None:  # more jobs on the last frame: its tool results are reused
                 frame = last
             else:
-                if sent == PREFETCHED:
-                    if inbox.prefetched is None:
-                        raise SystemExit("the parent sent a prefetched frame this worker does not have")
-                    frame = inbox.prefetched
-                else:
-                    frame = inbox.reader.read(sent)
+                frame = inbox.frame(sent)
                 ex.begin_frame(frame)
                 last = frame
             for i, (key, query) in enumerate(jobs):

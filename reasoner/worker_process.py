@@ -31,7 +31,7 @@ from tools.toolkit import ToolConfig, ToolResources
 from . import wire
 from .confine import Confinement
 from .executor import ExecResult
-from .framebuffer import PREFETCHED, FrameMessage, FrameWriter
+from .framebuffer import PREFETCHED, SLOTS, FrameMessage, FrameWriter
 from .program import EOIQuery, Program, ProgramError
 from .sandbox_config import (KEY_ENV, KILL_WAIT_S, MAX_RESULT_BYTES, MAX_TRACE_BYTES, RELOAD_TIMEOUT_S,
                              RESET_TIMEOUT_S, STOP_GRACE_S, TRIAL_STEPS, WIRE_SLACK_BYTES, WORKER_START_TIMEOUT_S,
@@ -133,9 +133,11 @@ class WorkerProcess:
         self.prefetching = False  # the current worker's tools can start on a frame early (prefetch)
         self.frames_ahead = 0  # frames sent ahead, and how many of them were undone
         self.frames_discarded = 0
-        self._prefetched: tuple[Frame, Connection] | None = None  # the last frame sent to prefetch, and where
-        self._prefetch_slot = 2  # the frame buffer's slot it went through (1 and 2 in turn)
-        self.frames_prefetched = 0
+        self._prefetched: tuple[Frame, Connection, int, FrameMessage] | None = None  # the last prefetch sent
+        self._prefetch_seq = 0  # prefetches sent; prefetch n goes through frame-buffer slot 1 + n % 2
+        self._covers = 0  # the last prefetch sent before the frame now in flight (its answer confirms it read)
+        self._confirmed = 0  # every prefetch up to this one has been read by the worker (its slot is free)
+        self.frames_prefetched = 0  # frames run from a prefetch
 
     # ------------------------------------------------------------------------------ lifecycle
     def _start(self) -> None:
@@ -163,6 +165,7 @@ class WorkerProcess:
             self._kill()
             raise SandboxError(f"the sandbox worker could not build the tools: {info}")
         self.confinement, self.rewindable, self.prefetching = info[1], info[2], info[3]
+        self._prefetched, self._confirmed = None, self._prefetch_seq  # a new worker has read nothing: all free
         if self.programs:
             self._request(("load", dict(self.programs)), RELOAD_TIMEOUT_S)
 
@@ -312,6 +315,7 @@ class WorkerProcess:
     def _frame_done(self, replace_reason: str | None) -> bool:
         """The worker finished a frame; it is replaced if it asked to be (its memory stayed high). Whether it stays."""
         self._busy = False
+        self._confirmed = max(self._confirmed, self._covers)  # it read every prefetch sent before that frame
         if replace_reason is None:
             return True
         log.warning("replacing the sandbox worker: %s", replace_reason)
@@ -325,23 +329,33 @@ class WorkerProcess:
         and nothing sent, when `SandboxConfig.prefetch` is off, no worker is running yet or its tools have
         no use for a frame early (`Toolkit.prefetching`)."""
         conn = self._conn
-        if not self.prefetching or conn is None or not self._alive():
-            return False
+        seq = self._prefetch_seq + 1
+        if not self.can_prefetch or conn is None or self._confirmed < seq - (SLOTS - 1):
+            return False  # (the last: the slot's previous prefetch may not be read yet; never in the loop's order)
         assert self._frames is not None
-        self._prefetch_slot = 3 - self._prefetch_slot  # the other prefetch slot: the last one may not be read yet
         try:
-            conn.send(("prefetch", self._frames.write(frame, self._prefetch_slot)))
+            msg = self._frames.write(frame, 1 + seq % (SLOTS - 1))
+            conn.send(("prefetch", msg, seq))
         except OSError:
             return False  # the next request finds the worker gone
-        self._prefetched = (frame, conn)
-        self.frames_prefetched += 1
+        self._prefetch_seq = seq
+        self._prefetched = (frame, conn, seq, msg)
         return True
 
-    def _frame_message(self, frame: Frame, conn: Connection) -> FrameMessage | str:
-        """What to send for a frame to run: PREFETCHED if this worker has it already, else the frame."""
+    @property
+    def can_prefetch(self) -> bool:
+        """Whether a worker runs and its tools can start on a frame early (see `prefetch`)."""
+        return self.prefetching and self._conn is not None and self._alive()
+
+    def _frame_message(self, frame: Frame, conn: Connection) -> FrameMessage | tuple[str, int, FrameMessage]:
+        """What to send for a frame to run: (PREFETCHED, n, message of prefetch n) if it went to this worker as
+        prefetch n (the worker uses its copy, or reads the slot again), else the frame. Called when sending."""
         assert self._frames is not None
-        if self._prefetched is not None and self._prefetched[0] is frame and self._prefetched[1] is conn:
-            return PREFETCHED
+        self._covers = self._prefetch_seq
+        p = self._prefetched
+        if p is not None and p[0] is frame and p[1] is conn:
+            self.frames_prefetched += 1
+            return (PREFETCHED, p[2], p[3])
         return self._frames.write(frame)
 
     def run_ahead(self, frame: Frame, jobs: Sequence[tuple[str, EOIQuery]]) -> bool:
@@ -416,7 +430,9 @@ class WorkerProcess:
                 pass  # sent already: read its answers
             else:
                 try:
-                    conn.send(("frame", self._frame_message(frame, conn) if fresh else None, todo, False))
+                    sent = self._frame_message(frame, conn) if fresh else None
+                    self._covers = self._prefetch_seq
+                    conn.send(("frame", sent, todo, False))
                 except OSError:
                     self._lost()
                     continue  # a new worker gets the frame

@@ -313,7 +313,12 @@ def test_a_frame_prefetched_reaches_the_tools_between_two_tool_calls_of_the_fram
         assert sb.prefetch(frames[1])  # sent while the worker runs frames[0]
         during = labels(sb.run_frame(frames[0], jobs))
         second = labels(sb.run_frame(frames[1], jobs))
-        assert sb.restarts == 0
+        # one prefetch per slot may be unread; a third waits until a frame's answer shows the worker read them
+        more = [replace(real_frame, index=real_frame.index + k) for k in (2, 3, 4)]
+        assert sb.prefetch(more[0]) and sb.prefetch(more[1]) and not sb.prefetch(more[2])
+        later = labels(sb.run_frame(more[1], jobs))
+        assert sb.prefetch(more[2])
+        assert sb.restarts == 0 and sb.frames_prefetched == 2  # frames[1] and more[1] ran from their prefetch
     n = len(first) // 2
     (before,) = {lab for lab, _ in first}  # "late/K": K frames prefetched so far (the worker's warm-up one)
     k = int(before.split("/")[1])
@@ -321,6 +326,7 @@ def test_a_frame_prefetched_reaches_the_tools_between_two_tool_calls_of_the_fram
     # the slow call ran before the prefetch was taken, the next one after it: between the two tool calls
     assert {lab for lab, _ in during[:n]} == {f"late/{k}"} and {lab for lab, _ in during[n:]} == {f"late/{k + 1}"}
     assert {lab for lab, _ in second} == {f"early/{k + 1}"}  # the frame run is the one the tools had early
+    assert {lab for lab, _ in later} == {f"early/{k + 3}"}
 
     with Sandbox(tools, config=SandboxConfig(time_budget_ms=10000, prefetch=False)) as sb:
         assert sb.load({"p": code}) == {"p": None}

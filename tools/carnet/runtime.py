@@ -164,9 +164,13 @@ class CarNetRuntime:
         """Start analysing the frame on the runtime's own thread and return (nothing to do if it is known)."""
         fut, mine = self._future(frame)
         if mine:
-            if self._ahead is None:
-                self._ahead = ThreadPoolExecutor(1, thread_name_prefix="carnet-ahead")
-            self._ahead.submit(self._fill, fut, frame)
+            try:
+                if self._ahead is None:
+                    self._ahead = ThreadPoolExecutor(1, thread_name_prefix="carnet-ahead")
+                self._ahead.submit(self._fill, fut, frame)
+            except BaseException as exc:  # no thread: the entry fails, and `analyse` computes the frame itself
+                fut.set_exception(exc)
+                raise
 
     @torch.inference_mode()
     def _forward(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
@@ -189,6 +193,8 @@ class CarNetRuntime:
         if fut.exception() is not None:  # waits for a prefetch; a failure is not kept: the next call tries again
             with self._lock:
                 self._recent = [(f, x) for f, x in self._recent if x is not fut]
+            if not mine:  # a prefetch that failed (no thread, no memory beside another pass): try it in turn
+                return self.analyse(frame)
         return fut.result()
 
     def _instances(self, frame: Frame) -> list[Instance]:
