@@ -24,6 +24,7 @@ import statistics
 from pathlib import Path
 from typing import Any
 
+from grid import summed_seconds
 from neusis.provenance import recorded
 from neusis.bench_runs import COMPLETE
 
@@ -38,21 +39,12 @@ def runs(bench: Path, prefix: str = "") -> dict[str, list[dict[str, Any]]]:
     return out
 
 
-def _totals(metrics: list[dict[str, Any]], key: str) -> dict[str, float]:
-    """A metrics.json field of seconds by name (`component_s`, `tool_s`), summed over the runs."""
-    out: dict[str, float] = {}
-    for m in metrics:
-        for k, v in (m.get(key) or {}).items():
-            out[k] = out.get(k, 0.0) + v
-    return out
-
-
 def summary(metrics: list[dict[str, Any]]) -> list[str]:
     """Lines for one configuration's runs."""
     wall = [m["wall_s"] for m in metrics]
     fps = [m["frames_per_s"] for m in metrics]
     total = sum(wall)
-    comp = _totals(metrics, "component_s")
+    comp = summed_seconds(m.get("component_s") or {} for m in metrics)
     frames = sum(m["frames"] for m in metrics)
     shares = ", ".join(f"{k} {1000 * v / frames:.1f} ms ({100 * v / total:.1f} %)"
                        for k, v in sorted(comp.items(), key=lambda kv: -kv[1]))
@@ -60,7 +52,7 @@ def summary(metrics: list[dict[str, Any]]) -> list[str]:
     rest_text = (f"rest (loop, observers, start-up) {rest:.1f} %" if rest >= 0 else
                  f"overlap {-rest:.1f} % of the wall time (components running at the same time)")
     timed = [m for m in metrics if m.get("tool_s")]
-    tool = _totals(timed, "tool_s")
+    tool = summed_seconds(m["tool_s"] for m in timed)
     timed_frames = sum(m["frames"] for m in timed)
     tools = ("  tools per frame (the frame's programs together, a result shared within the frame counted once): "
              + ", ".join(f"{k} {1000 * v / timed_frames:.1f} ms" for k, v in sorted(tool.items(), key=lambda kv: -kv[1]))

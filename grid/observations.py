@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 from mission.frame import CameraPose, Pose
 from reasoner.program import ProgramError
 from tools.types import Detection, Point3D, ScoredLabels
+
+
+def summed_seconds(parts: Iterable[Mapping[str, float]]) -> dict[str, float]:
+    """Seconds by name (per tool, per loop component) of several runs or ticks added up, names in first-seen order."""
+    out: dict[str, float] = {}
+    for part in parts:
+        for k, v in part.items():
+            out[k] = out.get(k, 0.0) + v
+    return out
 
 
 @dataclass(frozen=True)

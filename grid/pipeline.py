@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from mission.descriptions import Description
@@ -25,18 +25,9 @@ from reasoner.sandbox import ExecResult, Sandbox
 from reasoner.synthesizer import synthesize
 from tools.types import Detection, ScoredLabels
 
-from .observations import FrameObservations, Observation
+from .observations import FrameObservations, Observation, summed_seconds
 
 log = logging.getLogger("neusis.grid")
-
-
-def _summed(seconds: Iterable[Mapping[str, float]]) -> dict[str, float]:
-    """Seconds per tool of several runs together."""
-    out: dict[str, float] = {}
-    for s in seconds:
-        for k, v in s.items():
-            out[k] = out.get(k, 0.0) + v
-    return out
 
 
 @dataclass
@@ -204,13 +195,13 @@ class Grid:
             for i, r in zip(switched, again):
                 seconds = results[i].seconds + r.seconds  # the failed program's tool time counts too
                 results[i] = ExecResult(r.candidates, r.error, seconds, r.prints, r.calls,
-                                        _summed([results[i].tool_seconds, r.tool_seconds]))
+                                        summed_seconds([results[i].tool_seconds, r.tool_seconds]))
                 if r.error is not None:
                     errors[i] = r.error
         obs = self._merge(frame, {i: r.candidates for i, r in results.items() if r.error is None})
         return FrameObservations(frame.index, frame.t, frame.camera, frame.pose, obs, errors, tuple(switched),
                                  time.perf_counter() - t0, {i: r.seconds for i, r in results.items()},
-                                 _summed(r.tool_seconds for r in results.values()))
+                                 summed_seconds(r.tool_seconds for r in results.values()))
 
     def _global_track(self, eoi: str, c: Candidate) -> Candidate:
         """The candidate with its track id made unique across programs, fallbacks and worker restarts

@@ -299,7 +299,7 @@ class Executor:
         threads and pools start now, the prefetching ones' too (before the worker caps its memory); then forget
         them."""
         for ahead in (False, True):
-            if ahead and not (self.config.prefetch and self.prefetching):
+            if ahead and not self.prefetching:
                 break
             try:
                 frame = trial_frame(*WARM_UP_FRAME)
@@ -312,13 +312,15 @@ class Executor:
 
     @property
     def prefetching(self) -> bool:
-        """Whether a tool can start its work on a frame before programs get it (`prefetch`)."""
-        return self._kit is not None and self._kit.prefetching
+        """Whether frames are prefetched: `SandboxConfig.prefetch` is on and a tool can start its work on a frame
+        before programs get it (`prefetch`)."""
+        return self.config.prefetch and self._kit is not None and self._kit.prefetching
 
     def prefetch(self, frame: Frame) -> bool:
         """Let the tools start their work on a frame that programs get next (`tools.toolkit.prefetches`), on
-        their own threads; what the tools return does not change. Whether any tool did."""
-        return self._kit is not None and self._kit.prefetch(frame)
+        their own threads; what the tools return does not change. Whether any tool did (none when not
+        `prefetching`)."""
+        return self.prefetching and self._kit is not None and self._kit.prefetch(frame)
 
     def _on_alarm(self, signum: int, frame: Any) -> None:
         if not self.state.armed:

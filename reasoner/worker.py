@@ -132,8 +132,7 @@ def worker_main(conn: Connection) -> None:
         tools, resources, config, frames_fds = conn.recv()
         ex = build_executor(tools, resources, config)
         inbox = _Inbox(conn, ex, FrameReader(frames_fds))
-        prefetching = config.prefetch and ex.prefetching
-        if prefetching:
+        if ex.prefetching:
             ex.between_tools = inbox.between_tools
         ex.warm_up()  # start the tools' threads and pools before the cap
         _without_cwd()
@@ -146,7 +145,7 @@ def worker_main(conn: Connection) -> None:
         _send(conn, ("failed", f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=5)}"[:MAX_MESSAGE_CHARS * 8]),
               MAX_RESULT_BYTES)
         return
-    _send(conn, ("ready", (os.getpid(), confinement, ex.rewindable, prefetching)), max_bytes)
+    _send(conn, ("ready", (os.getpid(), confinement, ex.rewindable, ex.prefetching)), max_bytes)
     last: Frame | None = None
     before: tuple[object, Frame | None] | None = None  # the tool state from before a frame sent ahead
     while True:

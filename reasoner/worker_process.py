@@ -349,14 +349,18 @@ class WorkerProcess:
 
     def _frame_message(self, frame: Frame, conn: Connection) -> FrameMessage | tuple[str, int, FrameMessage]:
         """What to send for a frame to run: (PREFETCHED, n, message of prefetch n) if it went to this worker as
-        prefetch n (the worker uses its copy, or reads the slot again), else the frame. Called when sending."""
+        prefetch n (the worker uses its copy, or reads the slot again), else the frame."""
         assert self._frames is not None
-        self._covers = self._prefetch_seq
         p = self._prefetched
         if p is not None and p[0] is frame and p[1] is conn:
             self.frames_prefetched += 1
             return (PREFETCHED, p[2], p[3])
         return self._frames.write(frame)
+
+    def _send_frame(self, conn: Connection, sent: Any, jobs: list[tuple[str, EOIQuery]], ahead: bool) -> None:
+        """Send a frame's jobs; its answer will show that the worker read every prefetch sent before it."""
+        self._covers = self._prefetch_seq
+        conn.send(("frame", sent, jobs, ahead))
 
     def run_ahead(self, frame: Frame, jobs: Sequence[tuple[str, EOIQuery]]) -> bool:
         """Send a frame's jobs now, while the caller works on; `run_frame` with the same frame and jobs reads
@@ -372,7 +376,7 @@ class WorkerProcess:
         assert self._frames is not None
         self._busy = True
         try:
-            conn.send(("frame", self._frame_message(frame, conn), list(jobs), True))
+            self._send_frame(conn, self._frame_message(frame, conn), list(jobs), True)
         except OSError:
             self._lost()
             return False
@@ -430,9 +434,7 @@ class WorkerProcess:
                 pass  # sent already: read its answers
             else:
                 try:
-                    sent = self._frame_message(frame, conn) if fresh else None
-                    self._covers = self._prefetch_seq
-                    conn.send(("frame", sent, todo, False))
+                    self._send_frame(conn, self._frame_message(frame, conn) if fresh else None, todo, False)
                 except OSError:
                     self._lost()
                     continue  # a new worker gets the frame

@@ -14,6 +14,7 @@ from mission.schema import Scenario
 from mission.scoring import score_reports
 from mission.track_scoring import TrackTally
 from mission.world import ResolvedWorld, resolve_world
+from grid import summed_seconds
 from snac.bound import oracle_search_times
 
 from ..loop import COMPONENTS, LoopObserver, Planned, RunEnd, RunStart, Tick
@@ -46,21 +47,15 @@ class MetricsObserver(LoopObserver):
         """The scenario's world, resolved at the start (so that the end, perhaps after a signal, is quick)."""
         self.tracks: TrackTally | None = None
 
-    def _add(self, seconds: dict[str, float] | Any, into: dict[str, float] | None = None) -> None:
-        """Add seconds by name to `into` (default: the components' seconds)."""
-        into = self.seconds if into is None else into
-        for k, v in seconds.items():
-            into[k] = into.get(k, 0.0) + v
-
     def on_start(self, start: RunStart) -> None:
         self.world = resolve_world(start.scenario)
         self.tracks = TrackTally([c.centre for c in self.world.cars])
-        self._add(start.seconds)
+        self.seconds = summed_seconds([self.seconds, start.seconds])
         self.path_xy.append((start.pose.x, start.pose.y))
 
     def on_tick(self, tick: Tick) -> None:
-        self._add(tick.seconds)
-        self._add(tick.observations.tool_seconds, self.tool_seconds)
+        self.seconds = summed_seconds([self.seconds, tick.seconds])
+        self.tool_seconds = summed_seconds([self.tool_seconds, tick.observations.tool_seconds])
         p = tick.step.pose
         self.path_m += math.dist(self.path_xy[-1], (p.x, p.y))
         self.path_xy.append((p.x, p.y))
@@ -72,7 +67,7 @@ class MetricsObserver(LoopObserver):
             self.tracks.add([o.point.xyz for o in obs], [o.track_id for o in obs])
 
     def on_plan(self, planned: Planned) -> None:
-        self._add({"planning": planned.seconds})
+        self.seconds = summed_seconds([self.seconds, {"planning": planned.seconds}])
 
     def on_end(self, end: RunEnd) -> None:
         self.metrics = mission_metrics(end.scenario, self.config_name, end, self.path_m, self.koz_entries,
@@ -130,9 +125,11 @@ def mission_metrics(scenario: Scenario, config_name: str, end: RunEnd, path_m: f
 def _frames_ahead(end: RunEnd) -> dict[str, int]:
     """Frames GRiD started ahead of the loop's decision (`Grid.run_ahead`), how many a new plan undid, and how
     many reached the tools earlier still (`Grid.prefetch`)."""
-    sandbox = end.agent.grid.sandbox if end.agent is not None else None
-    run, undone = sandbox.frames_ahead if sandbox is not None else (0, 0)
-    return {"run": run, "undone": undone, "prefetched": sandbox.frames_prefetched if sandbox is not None else 0}
+    if end.agent is None:
+        return {"run": 0, "undone": 0, "prefetched": 0}
+    sandbox = end.agent.grid.sandbox
+    run, undone = sandbox.frames_ahead
+    return {"run": run, "undone": undone, "prefetched": sandbox.frames_prefetched}
 
 
 def oracle_bound(scenario: Scenario, world: ResolvedWorld, end: RunEnd,
