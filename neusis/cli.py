@@ -183,7 +183,9 @@ def _version() -> str:
         return "unknown (not installed)"
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The `neusis` parser. Given the command line it will parse, the `train` commands, whose modules import
+    torch (about 2 s), are built only when it names `train`; without one, every command is built."""
     parser = argparse.ArgumentParser(prog="neusis", description="NEUSIS: neuro-symbolic UAV search toolkit.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -204,13 +206,14 @@ def build_parser() -> argparse.ArgumentParser:
     train = sub.add_parser("train", help="train the simulator-trained backends",
                            description="Train models from simulator frames of training seeds (< 50000).")
     train_sub = train.add_subparsers(dest="action", required=True, metavar="WHAT")
-    from .int8_cli import add_int8_parser
-    from .perception_train import add_train_parser
-    from .probe_train import add_probe_parser
+    if argv is None or _command(argv) == "train":
+        from .int8_cli import add_int8_parser
+        from .perception_train import add_train_parser
+        from .probe_train import add_probe_parser
 
-    add_train_parser(train_sub)
-    add_probe_parser(train_sub)
-    add_int8_parser(train_sub)
+        add_train_parser(train_sub)
+        add_probe_parser(train_sub)
+        add_int8_parser(train_sub)
     from .reason_cli import add_reason_parsers
     from .worldmodel_eval import add_explain_parser, add_worldmodel_parser
 
@@ -228,11 +231,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _command(argv: Sequence[str]) -> str | None:
+    """The top-level command a command line names: its first word that is not an option (the top level's
+    options, --help and --version, take no value)."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; bad input prints one line to stderr and returns 2. As the program itself (`argv` None:
     the `neusis` command, `python -m neusis`), a command that a signal ended exits at once (`_exit_now`)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(words).parse_args(words)
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         code = func(args)

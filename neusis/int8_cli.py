@@ -6,8 +6,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
-
-import torch
+from typing import TYPE_CHECKING
 
 from mission import TRAINING_SEEDS, GeneratorRequest, generate_scenario
 
@@ -15,6 +14,9 @@ from .agent import make_environment
 from .arguments import DEFAULT_CONDITIONS, parse_seeds, positive
 from .flights import camera_frames, flight_poses
 from .run_config import PRESETS
+
+if TYPE_CHECKING:
+    import torch
 
 
 def calibration_inputs(seeds: list[int], frames_per_seed: int) -> list[torch.Tensor]:
@@ -38,6 +40,8 @@ def calibration_inputs(seeds: list[int], frames_per_seed: int) -> list[torch.Ten
 
 
 def cmd_int8(args: argparse.Namespace) -> int:
+    import torch
+
     from tools.carnet.errors import WeightsError
     from tools.carnet.quantized import quantize, save_int8
     from tools.carnet.runtime import load_runtime

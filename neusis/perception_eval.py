@@ -49,7 +49,7 @@ from mission.track_scoring import nearest_first
 from mission.vocabulary import CAR_COLORS, CAR_TYPES
 from sim import BuiltinSimulator, GroundTruth, SimConfig
 from tools.foundation import CheckpointError, ProbeError
-from tools.carnet.runtime import WeightsError
+from tools.carnet.errors import WeightsError
 from tools.registry import Registry, RegistryError
 from tools.toolkit import ToolConfig, Toolkit, ToolResources, calibration_beside
 from tools.types import Detection, Mask, Point3D

@@ -67,10 +67,38 @@ def test_bad_pose_is_a_usage_error(scenario_file: Path, tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("sub", [[], ["scenario"], ["scenario", "generate"], ["scenario", "validate"],
-                                 ["scenario", "show"], ["render"]])
+                                 ["scenario", "show"], ["render"], ["train"], ["train", "perception"],
+                                 ["train", "clip-probe"], ["train", "int8"]])
 def test_every_command_has_help(sub: list[str]) -> None:
     r = neusis(*sub, "--help")
     assert r.returncode == 0 and "usage: neusis" in r.stdout
+
+
+def test_commands_other_than_train_start_without_torch() -> None:
+    """Parsing a command line other than `neusis train ...` and discovering the tool backends import no torch
+    (2 s of start-up): a mission's main process never needs it, only the sandbox worker's CarNet does."""
+    code = ("import sys\n"
+            "from neusis.cli import build_parser\n"
+            "from tools.registry import Registry\n"
+            "for line in (['--version'], ['run', '--seed', '1', '--out', 'o'], ['perception', 'eval', '--help']):\n"
+            "    try:\n"
+            "        build_parser(line).parse_args(line)\n"
+            "    except SystemExit:\n"
+            "        pass\n"
+            "assert Registry.discover().backend_names('find')\n"
+            "print('torch' in sys.modules)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "False"
+
+
+def test_train_commands_are_parsed_with_their_options() -> None:
+    """`train`'s commands are built when the command line names `train` (and when no command line is given)."""
+    from neusis.cli import build_parser
+
+    line = ["train", "int8", "--frames-per-seed", "3"]
+    assert build_parser(line).parse_args(line).frames_per_seed == 3
+    assert build_parser().parse_args(line).frames_per_seed == 3
 
 
 def test_reason_json_says_which_words_it_did_not_use(capsys) -> None:

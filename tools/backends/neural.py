@@ -2,21 +2,26 @@
 
 One network serves find, segment and both classifiers: car masks from its decoder, instances cut
 at depth discontinuities, colour and type from linear probes on its pooled features (the paper's
-linear probing). The network runs once per frame; the backends of a Toolkit share it.
+linear probing). The network runs once per frame; the backends of a Toolkit share it. CarNet's runtime (and
+torch) loads when a backend is made, not when the registry discovers this module.
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from mission.frame import Frame
 
-from ..carnet.runtime import CarNetRuntime, load_runtime
 from ..registry import backend
 from ..toolkit import CARNET_WEIGHTS, ToolResources, weights_file
 from ..types import Detection, Mask, ScoredLabels
 from .classical import CAR_WORDS
+
+if TYPE_CHECKING:
+    from ..carnet.runtime import CarNetRuntime
 
 DEFAULT_WEIGHTS = CARNET_WEIGHTS
 
@@ -39,6 +44,8 @@ class _Neural:
         path = weights_file(o.weights, resources.weights_dir)
         key = f"carnet:{path}:{o.threshold}:{o.min_pixels}:{o.int8}"
         if key not in resources.shared:
+            from ..carnet.runtime import load_runtime
+
             rt = load_runtime(path, resources.device, o.int8)
             rt.threshold, rt.min_pixels = o.threshold, o.min_pixels
             resources.shared[key] = rt
