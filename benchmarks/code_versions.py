@@ -10,15 +10,20 @@ its missions run from there with this virtual environment's interpreter, so ever
 code and nothing else changes. For each seed the versions fly one after the other, so that the machine's
 load, which changes within the hour, hits them alike. Runs land in OUT/COMMIT/runs/CONFIG/SEED (the layout of
 `neusis bench --out`); a run that already finished is not flown again, so an interrupted comparison resumes.
+Each command's whole time, start-up and teardown included (what `wall_s` in metrics.json leaves out), goes to
+OUT/commands.csv; the end prints its median per version and the median of the pairs' ratios to the first.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import os
+import statistics
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from neusis.arguments import parse_seeds
@@ -66,14 +71,50 @@ def main() -> int:
                        "--out", str(run_dir.resolve()), "--quiet", "--force"]
                 if args.cache_dir:
                     cmd += ["--cache-dir", str(Path(args.cache_dir).resolve())]
+                t0 = time.perf_counter()
                 rc = subprocess.run(cmd, cwd=tree, env={**os.environ, "PYTHONPATH": str(tree)}).returncode
-                print(f"{seed} {name}: exit {rc}", flush=True)
+                seconds = time.perf_counter() - t0
+                _append(args.out / "commands.csv", {"commit": name, "seed": seed, "exit": rc,
+                                                    "command_s": round(seconds, 3)})
+                print(f"{seed} {name}: exit {rc} [{seconds:.1f} s]", flush=True)
     finally:
         for tree in made:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
         shutil.rmtree(trees, ignore_errors=True)
         subprocess.run(["git", "-C", str(ROOT), "worktree", "prune"], capture_output=True)
+    _summary(args.out / "commands.csv", names)
     return 0
+
+
+def _append(path: Path, row: dict[str, object]) -> None:
+    """One command's row, the header first when the file is new."""
+    new = not path.exists()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(row))
+        if new:
+            w.writeheader()
+        w.writerow(row)
+
+
+def _summary(path: Path, names: list[str]) -> None:
+    """Median whole-command seconds per version (runs that exited 0, the last per seed), and the median of each
+    seed's ratio to the first version."""
+    if not path.exists():
+        return
+    times: dict[str, dict[str, float]] = {n: {} for n in names}
+    with path.open(newline="") as fh:
+        for row in csv.DictReader(fh):
+            if row["commit"] in times and row["exit"] == "0":
+                times[row["commit"]][row["seed"]] = float(row["command_s"])
+    base = times[names[0]]
+    for n in names:
+        t = times[n]
+        if not t:
+            continue
+        pairs = [t[s] / base[s] for s in t if s in base]
+        ratio = f", paired ratio to {names[0]} {statistics.median(pairs):.3f} over {len(pairs)}" if n != names[0] and pairs else ""
+        print(f"{n}: whole command median {statistics.median(t.values()):.1f} s over {len(t)} runs{ratio}")
 
 
 if __name__ == "__main__":
