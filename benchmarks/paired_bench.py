@@ -7,7 +7,8 @@ and prints, for all scenarios and separately for the clear-day ones and the rest
   - per configuration: runs, success, F1 offline, F1 online (mean and 95 % interval over runs), online
     reports withdrawn (of them correct), the share of missions that ran to the time limit, the mean
     mission time, and the tracking figures pooled over the runs' `tracking` counts (id share, ID
-    switches; `mission.track_scoring`);
+    switches; `mission.track_scoring`), "off" for runs whose configuration has tracking off (the `none`
+    tracker gives every detection a fresh id, so its figures would read 100 % by construction);
   - the reference minus each other configuration, paired per scenario (mean and 95 % interval of the
     differences, `neusis.bench_stats.mean_ci`), with the scenarios it won, tied and lost.
 """
@@ -26,6 +27,7 @@ from mission.scoring import is_correct, truth_centres
 from mission.track_scoring import TrackCounts
 from neusis.bench_stats import mean_ci
 from neusis.provenance import collect
+from neusis.run_config import RunConfig
 
 Run = dict[str, Any]
 METRICS: tuple[tuple[str, Callable[[Run], float]], ...] = (
@@ -46,6 +48,14 @@ def _offline(run_dir: Path) -> list[dict[str, Any]]:
             for x in json.loads(report.read_text())["offline"]]
 
 
+def _tracker(run_dir: Path) -> str | None:
+    """The track backend of the run's configuration (config.json), None when the file is missing."""
+    path = run_dir / "config.json"
+    if not path.is_file():
+        return None
+    return RunConfig.model_validate_json(path.read_text()).tool_config().backends.get("track")
+
+
 def load(bench: Path) -> dict[str, dict[str, Run]]:
     """config -> scenario -> metrics of every scored run."""
     out: dict[str, dict[str, Run]] = {}
@@ -53,6 +63,7 @@ def load(bench: Path) -> dict[str, dict[str, Run]]:
         m = json.loads(path.read_text())
         if m.get("scored") and m.get("status") in ("time_limit", "all_reported"):
             m["_offline"] = _offline(path.parent)
+            m["_tracker"] = _tracker(path.parent)
             out.setdefault(path.parent.parent.name, {})[path.parent.name] = m
     return out
 
@@ -86,16 +97,17 @@ def section(title: str, runs: dict[str, dict[str, Run]], scenarios: set[str], re
         if not rs:
             continue
         tracks = TrackCounts()
-        for r in rs:
-            if r.get("tracking"):
-                tracks.add(TrackCounts(**{k: r["tracking"][k] for k in TrackCounts.__dataclass_fields__}))
-        tracked = sum(1 for r in rs if r.get("tracking"))
+        with_ids = [r for r in rs if r.get("tracking") and r.get("_tracker") != "none"]
+        for r in with_ids:
+            tracks.add(TrackCounts(**{k: r["tracking"][k] for k in TrackCounts.__dataclass_fields__}))
+        tracked = len(with_ids)
         wd = sum(r["online"].get("withdrawn", 0) for r in rs)
         wdc = sum(r["online"].get("withdrawn_correct", 0) for r in rs)
         limit = sum(r["status"] == "time_limit" for r in rs)
         low_n, low_ok = (sum(x) for x in zip(*(_low_offline(r, low) for r in rs)))
+        off = all(r.get("_tracker") == "none" for r in rs)
         t_cells = ([_pct(tracks.id_share), f"{_pct(tracks.switch_rate)} ({tracks.switches}/{tracks.pairs})"]
-                   if tracked else ["-", "-"])
+                   if tracked else ["off", "off"] if off else ["-", "-"])
         if tracked and tracked != len(rs):
             t_cells[0] += f" (n={tracked})"
         lines.append(f"| {c} | {len(rs)} | " + " | ".join(_ci([f(r) for r in rs]) for _, f in METRICS)
