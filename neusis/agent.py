@@ -144,16 +144,14 @@ def make_planner(config: RunConfig, scenario: Scenario, env: Environment, naviga
 def assemble_agent(config: RunConfig, scenario: Scenario, env: Environment, cache_dir: str | None = None,
                    extra_modules: Sequence[str] = (), launch: WorkerLaunch | None = None) -> Agent:
     """The whole agent for one mission in an environment that was just reset to the scenario; `launch`: the
-    sandbox's worker, started ahead (`reasoner.WorkerLaunch`)."""
+    sandbox's worker, started ahead (`reasoner.WorkerLaunch`). The grid comes last: the world model and the
+    planner are built while that worker still starts, instead of after it."""
     descriptions = parse_descriptions(scenario)
+    wm = make_world_model(config, scenario, env, descriptions)
+    t0 = time.perf_counter()
+    navigator = make_navigator(config, scenario)
+    planner = make_planner(config, scenario, env, navigator, extra_modules)
+    planning_s = time.perf_counter() - t0
+    footprint = make_footprint(config, scenario, env)
     grid = make_grid(config, descriptions, tool_resources(config, env), cache_dir, launch)
-    try:
-        wm = make_world_model(config, scenario, env, descriptions)
-        t0 = time.perf_counter()
-        navigator = make_navigator(config, scenario)
-        planner = make_planner(config, scenario, env, navigator, extra_modules)
-        return Agent(grid, wm, planner, navigator, descriptions, {"planning": time.perf_counter() - t0},
-                     make_footprint(config, scenario, env))
-    except BaseException:
-        grid.close()
-        raise
+    return Agent(grid, wm, planner, navigator, descriptions, {"planning": planning_s}, footprint)

@@ -345,6 +345,11 @@ class OptimisedSelection:
         self.solver = solver
         self.time_limit_s = float(time_limit_s)
         self.last: SelectionResult | None = None
+        if solver == "cpsat":  # its import (about 0.8 s) at construction, while a mission's sandbox worker starts
+            try:
+                from ortools.sat.python import cp_model  # noqa: F401
+            except ImportError:
+                pass  # solve() flies the greedy route and logs why
 
     def solve(self, problem: SelectionProblem) -> SelectionResult:
         """The best route for an instance: the solver's, never worse than the greedy one."""
