@@ -216,6 +216,8 @@ def main() -> None:
     key = bytes.fromhex(os.environ.pop(KEY_ENV))
     try:
         Registry.discover()
+        # the default (neural) backends load CarNet's runtime, and torch, only when made: here, before connecting
+        import tools.carnet.runtime  # noqa: F401
     except Exception:  # noqa: BLE001 - it fails again in build_executor, which sends the parent why
         pass
     worker_main(Client(sys.argv[1], family="AF_UNIX", authkey=key))
