@@ -161,6 +161,25 @@ def test_a_worker_started_ahead_is_adopted_or_ended(real_frame) -> None:
     assert given.proc.poll() is not None
 
 
+def test_a_worker_started_ahead_loads_torch_before_anyone_connects() -> None:
+    """The worker's slow imports (torch, for CarNet's runtime, which the default backends load only when made)
+    happen before it connects, so that they overlap what the parent does first (a mission's reset)."""
+    import time
+    from pathlib import Path
+
+    from reasoner import WorkerLaunch
+
+    launch = WorkerLaunch()
+    try:
+        maps = Path(f"/proc/{launch.proc.pid}/maps")
+        deadline = time.monotonic() + 60
+        while "libtorch" not in maps.read_text() and time.monotonic() < deadline and launch.proc.poll() is None:
+            time.sleep(0.2)
+        assert "libtorch" in maps.read_text()
+    finally:
+        launch.close()
+
+
 def test_traced_runs_cross_the_wire_from_a_worker(real_frame):
     """With `trace` on, tool calls (frames, masks, points, crops) come back through the worker's allow-listed
     pickles, the same as in process; results at the limits stay an error in both isolations."""
