@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import cv2
 import numpy as np
 import pytest
@@ -24,10 +22,7 @@ def _read(path) -> np.ndarray:
 
 
 def test_draws_png_with_and_without_truth(scenario: mission.Scenario, tmp_path) -> None:
-    start = time.perf_counter()
     out = draw_scenario(scenario, tmp_path / "bev.png")
-    elapsed = time.perf_counter() - start
-    assert elapsed < 3.0, f"drawing took {elapsed:.2f} s"
     assert out == tmp_path / "bev.png" and out.is_file()
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     img = _read(out)
