@@ -10,16 +10,16 @@ its missions run from there with this virtual environment's interpreter, so ever
 code and nothing else changes. For each seed the versions fly one after the other, so that the machine's
 load, which changes within the hour, hits them alike. Runs land in OUT/COMMIT/runs/CONFIG/SEED (the layout of
 `neusis bench --out`); a run that already finished is not flown again, so an interrupted comparison resumes.
-Each command's whole time, start-up and teardown included (what `wall_s` in metrics.json leaves out), goes to
-OUT/commands.csv; the end prints its median per version and the median of the pairs' ratios to the first.
+Each command's whole time, start-up and teardown included (`wall_s` in metrics.json starts after the imports),
+goes beside each finished run as command.json (`{"command_s": ...}`); `mission_speed.py` prints its median and
+its paired ratio beside the others.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
+import json
 import os
-import statistics
 import shutil
 import subprocess
 import sys
@@ -30,6 +30,8 @@ from neusis.arguments import parse_seeds
 from neusis.bench_runs import finished_metrics
 
 ROOT = Path(__file__).resolve().parent.parent
+#: Beside each finished run: the whole command's seconds (read by mission_speed.py).
+COMMAND_FILE = "command.json"
 
 
 def _git(*args: str, cwd: Path = ROOT) -> str:
@@ -74,47 +76,15 @@ def main() -> int:
                 t0 = time.perf_counter()
                 rc = subprocess.run(cmd, cwd=tree, env={**os.environ, "PYTHONPATH": str(tree)}).returncode
                 seconds = time.perf_counter() - t0
-                _append(args.out / "commands.csv", {"commit": name, "seed": seed, "exit": rc,
-                                                    "command_s": round(seconds, 3)})
+                if finished_metrics(run_dir) is not None:  # beside a run only (--force empties only a run's folder)
+                    (run_dir / COMMAND_FILE).write_text(json.dumps({"command_s": round(seconds, 3)}) + "\n")
                 print(f"{seed} {name}: exit {rc} [{seconds:.1f} s]", flush=True)
     finally:
         for tree in made:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
         shutil.rmtree(trees, ignore_errors=True)
         subprocess.run(["git", "-C", str(ROOT), "worktree", "prune"], capture_output=True)
-    _summary(args.out / "commands.csv", names)
     return 0
-
-
-def _append(path: Path, row: dict[str, object]) -> None:
-    """One command's row, the header first when the file is new."""
-    new = not path.exists()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(row))
-        if new:
-            w.writeheader()
-        w.writerow(row)
-
-
-def _summary(path: Path, names: list[str]) -> None:
-    """Median whole-command seconds per version (runs that exited 0, the last per seed), and the median of each
-    seed's ratio to the first version."""
-    if not path.exists():
-        return
-    times: dict[str, dict[str, float]] = {n: {} for n in names}
-    with path.open(newline="") as fh:
-        for row in csv.DictReader(fh):
-            if row["commit"] in times and row["exit"] == "0":
-                times[row["commit"]][row["seed"]] = float(row["command_s"])
-    base = times[names[0]]
-    for n in names:
-        t = times[n]
-        if not t:
-            continue
-        pairs = [t[s] / base[s] for s in t if s in base]
-        ratio = f", paired ratio to {names[0]} {statistics.median(pairs):.3f} over {len(pairs)}" if n != names[0] and pairs else ""
-        print(f"{n}: whole command median {statistics.median(t.values()):.1f} s over {len(t)} runs{ratio}")
 
 
 if __name__ == "__main__":

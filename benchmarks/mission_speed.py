@@ -4,14 +4,14 @@
     .venv/bin/python benchmarks/mission_speed.py runs/perf [MORE_BENCH_DIRS ...] [--out FILE]
 
 Reads every run's `metrics.json` (`wall_s`, `frames`, `mission_time_s`, `component_s`, `tool_s`, `peak_rss_mb`,
-`cpu_s`).
+`cpu_s`), and the whole command's seconds from `command.json` beside it where `code_versions.py` wrote one.
 With several directories (e.g. the same configuration run by two versions of the code, alternating), each
 directory's configurations are named `DIR: CONFIG`.
 Each component's time is its seconds summed over the runs, per frame and as a share of the summed wall
 time. When the loop steps ahead (`step_ahead`, the default) rendering runs while the sandbox worker
 runs the tools, so the shares can add up to more than 100 %; the overlap is that excess. Run the
 bench with `--workers 1` for wall times that are not shared with another mission.
-With several configurations, each one's wall time is also divided by the first one's on the same
+With several configurations, each one's wall, CPU and whole-command time is also divided by the first one's on the same
 scenarios (the bench alternates them, so a pair ran minutes apart): the median ratio and on how many
 scenarios it was faster.
 """
@@ -34,6 +34,9 @@ def runs(bench: Path, prefix: str = "") -> dict[str, list[dict[str, Any]]]:
     out: dict[str, list[dict[str, Any]]] = {}
     for path in sorted(bench.glob("runs/*/*/metrics.json")):
         m = json.loads(path.read_text())
+        command = path.with_name("command.json")  # code_versions.py's: the whole command's seconds
+        if command.is_file():
+            m["command_s"] = json.loads(command.read_text())["command_s"]
         if m.get("status") in COMPLETE:
             out.setdefault(prefix + m.get("config", path.parent.parent.name), []).append(m)
     return out
@@ -71,7 +74,10 @@ def summary(metrics: list[dict[str, Any]]) -> list[str]:
                  f"(median)" if len(cpu) == len(metrics) else "  CPU: not recorded (runs before 2026-12-22)")
     return [f"  runs {len(metrics)}, simulated {statistics.median(sim):.0f} s median ({min(sim):.0f}-{max(sim):.0f} s), "
             f"{statistics.median([m['frames'] for m in metrics]):.0f} frames median",
-            f"  wall: median {statistics.median(wall):.1f} s, worst {max(wall):.1f} s, best {min(wall):.1f} s",
+            f"  wall: median {statistics.median(wall):.1f} s, worst {max(wall):.1f} s, best {min(wall):.1f} s"
+            + (f"; the whole command (start-up and teardown included) median "
+               f"{statistics.median(m['command_s'] for m in metrics):.1f} s"
+               if all("command_s" in m for m in metrics) else ""),
             f"  {statistics.median(fps):.1f} frames per second in the loop (median of metrics.json's frames_per_s; "
             f"{1000 / statistics.median(fps):.0f} ms per frame)",
             f"  time per frame: {shares}; {rest_text}",
@@ -88,7 +94,8 @@ def paired(first: list[dict[str, Any]], other: list[dict[str, Any]]) -> str:
 
     lines = []
     for what, value in (("wall time", lambda m: m["wall_s"]),
-                        ("CPU time", lambda m: (m.get("cpu_s") or {}).get("total"))):
+                        ("CPU time", lambda m: (m.get("cpu_s") or {}).get("total")),
+                        ("whole-command time", lambda m: m.get("command_s"))):
         base = {key(m): value(m) for m in first}
         ratios = [value(m) / base[key(m)] for m in other if base.get(key(m)) and value(m) is not None]
         if ratios:
