@@ -3,6 +3,7 @@ deaths, thresholds; the Hungarian assignment against brute force."""
 
 from __future__ import annotations
 
+import copy
 import itertools
 
 import numpy as np
@@ -375,3 +376,33 @@ def test_iou_matrix_matches_box_iou():
     for i, j in itertools.product(range(5), range(7)):
         assert m[i, j] == pytest.approx(box_iou(tuple(boxes[i]), tuple(boxes[5 + j])))
     assert iou_matrix(np.empty((0, 4)), boxes).shape == (0, 12)
+
+
+
+def _frames(rng: np.random.Generator, n: int) -> list[list[Detection]]:
+    """n frames of up to 6 cars drifting, each seen in 3 frames of 4 (tracks coast, die, come back)."""
+    starts = rng.uniform(60, 260, (6, 2))
+    vel = rng.normal(0, 3, (6, 2))
+    return [[det(*(starts[i] + f * vel[i] + rng.normal(0, 1.5, 2)), score=float(rng.uniform(0.2, 1.0)))
+             for i in range(6) if rng.random() < 0.75] for f in range(n)]
+
+
+def _signature(tracks: list[Track]) -> list[tuple]:
+    return [(t.id, tuple(t.box), t.age, t.hits, t.time_since_update) for t in tracks]
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 25))
+def test_copy_continues_as_a_deep_copy_and_shares_nothing_that_changes(seed, at) -> None:
+    frames = _frames(np.random.default_rng(seed), 40)
+    tracker = OCSort()
+    for dets in frames[:at]:
+        tracker.update(dets)
+    deep = copy.deepcopy(tracker)
+    quick = tracker.copy()
+    quick.warp(lambda boxes: boxes + np.array([5.0, -3.0, 5.0, -3.0]))  # changed in place; the original not
+    for dets in frames[at:]:
+        quick.update(dets)
+    same = tracker.copy()
+    for dets in frames[at:]:
+        assert _signature(tracker.update(dets)) == _signature(deep.update(dets)) == _signature(same.update(dets))

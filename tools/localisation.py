@@ -54,7 +54,7 @@ def project_pointcloud(frame: Frame, mask: Mask, max_points: int = 4000) -> Poin
     """
     if mask.pixels.shape != frame.depth.shape:
         raise ValueError(f"mask {mask.pixels.shape} does not match the frame {frame.depth.shape}")
-    v, u = np.nonzero(mask.pixels)
+    v, u = mask.nonzero()
     d = frame.depth[v, u]
     ok = np.isfinite(d) & (d > 0)
     v, u, d = v[ok], u[ok], d[ok].astype(np.float64)

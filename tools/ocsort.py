@@ -55,6 +55,7 @@ Deliberate differences from the reference code (all small, all documented on the
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 from typing import Protocol
@@ -226,6 +227,12 @@ class _BoxKalman:
         """The state's box, or None when the state is not a valid box."""
         return _z_to_box(self.x)
 
+    def copy(self) -> _BoxKalman:
+        """An independent copy of the filter."""
+        new = _BoxKalman.__new__(_BoxKalman)
+        new.x, new.P = self.x.copy(), self.P.copy()
+        return new
+
 
 # ----------------------------------------------------------------------------- tracks
 
@@ -250,6 +257,14 @@ class _Tracklet:
         self.detection: Detection | None = detection
         self.prediction: np.ndarray | None = box
         self.id: int | None = None                 # given when first output
+
+    def copy(self) -> _Tracklet:
+        """An independent copy: the filter and the observations' dict are copied; the boxes, directions and
+        detections are shared, as nothing changes them in place (each update makes new ones)."""
+        new = copy.copy(self)
+        new.kf = self.kf.copy()
+        new.observations = dict(self.observations)
+        return new
 
     def predict(self) -> np.ndarray | None:
         """Advance the filter to the current frame; the predicted box (None: invalid state)."""
@@ -359,6 +374,13 @@ class OCSort:
         self.frame_count = 0
         self._tracks: list[_Tracklet] = []
         self._next_id = 1
+
+    def copy(self) -> OCSort:
+        """An independent copy of the tracker (every track's `_Tracklet.copy`; the frozen configuration
+        shared): what a snapshot needs, in a tenth of `copy.deepcopy`'s time."""
+        new = copy.copy(self)
+        new._tracks = [t.copy() for t in self._tracks]
+        return new
 
     def warp(self, mapping: Callable[[np.ndarray], np.ndarray]) -> None:
         """Move every live track into the next frame's image coordinates (camera-motion compensation).

@@ -82,15 +82,29 @@ class Mask:
     def area(self) -> int:
         return int(self.pixels.sum())
 
+    def _bounds(self) -> tuple[int, int, int, int] | None:
+        """(x0, y0, x1, y1) of the set pixels, ends exclusive; None when there is none."""
+        rows = np.flatnonzero(np.any(self.pixels, axis=1))
+        if not len(rows):
+            return None
+        cols = np.flatnonzero(np.any(self.pixels, axis=0))
+        return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
+
     @property
     def box(self) -> Box | None:
         """Tight pixel box of the mask, None when it is empty."""
-        rows, cols = np.any(self.pixels, axis=1), np.any(self.pixels, axis=0)
-        if not rows.any():
-            return None
-        y0, y1 = np.flatnonzero(rows)[[0, -1]]
-        x0, x1 = np.flatnonzero(cols)[[0, -1]]
-        return (float(x0), float(y0), float(x1 + 1), float(y1 + 1))
+        b = self._bounds()
+        return None if b is None else (float(b[0]), float(b[1]), float(b[2]), float(b[3]))
+
+    def nonzero(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rows and columns of the set pixels in row-major order, as `np.nonzero(pixels)`, searched within the
+        mask's box (a 2-D `np.nonzero` of a whole 320x240 frame takes ten times as long)."""
+        b = self._bounds()
+        if b is None:
+            return np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
+        x0, y0, x1, y1 = b
+        v, u = np.nonzero(self.pixels[y0:y1, x0:x1])
+        return v + y0, u + x0
 
 
 @dataclass(frozen=True)

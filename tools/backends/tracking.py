@@ -132,11 +132,11 @@ class OCSortTrack:
 
     def snapshot(self) -> object:
         """The tracks, copied, and the last view, which is immutable (for `restore`)."""
-        return copy.deepcopy(self.tracker), self._last
+        return self.tracker.copy(), self._last
 
     def restore(self, state: object) -> None:
         tracker, self._last = state  # type: ignore[misc]
-        self.tracker = copy.deepcopy(tracker)
+        self.tracker = tracker.copy()
 
 
 @backend("track", "none")
