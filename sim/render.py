@@ -1,4 +1,4 @@
-"""CPU renderer: Embree ray casting of the scene mesh (`sim.raycast`), Lambert shading, shadow map, weather effects."""
+"""CPU renderer: embree ray casting of the scene mesh, Lambert shading, shadow map, weather effects."""
 
 from __future__ import annotations
 
@@ -11,12 +11,13 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from embreex import rtcore_scene as rtcs
+from embreex.mesh_construction import TriangleMesh
 
 from mission.camera import pixel_rays
 from mission.frame import CameraIntrinsics, CameraPose
 
 from .lighting import Conditions
-from .raycast import RayScene
 from .scene import SceneMesh
 
 _LAMP_RGB = np.array([1.0, 0.74, 0.42], dtype=np.float32)
@@ -62,7 +63,7 @@ def _lower_priority(nice: int) -> None:
 class _ShadowMap:
     """Orthographic depth map seen from the sun, for shadows on every surface (soft-edged by 2x2 PCF)."""
 
-    def __init__(self, scene: RayScene, sun: np.ndarray, half: float, top: float, res: float,
+    def __init__(self, scene: rtcs.EmbreeScene, sun: np.ndarray, half: float, top: float, res: float,
                  pool: ThreadPoolExecutor | None = None, threads: int = 1) -> None:
         """Cast the map's rays in chunks of rows, on `pool`'s `threads` threads when there are several; the
         chunks in flight together hold at most _SHADOW_CHUNK_RAYS rays (bounded memory whatever the world size)."""
@@ -87,8 +88,8 @@ class _ShadowMap:
             r1 = min(nb, r0 + rows_per_chunk)
             ga, gb = np.meshgrid(self.a0 + (np.arange(na) + 0.5) * res, self.b0 + (np.arange(r0, r1) + 0.5) * res)
             origins = (ga.reshape(-1, 1) * e1 + gb.reshape(-1, 1) * e2 + cmax * s).astype(np.float32)
-            hit = scene.cast(origins, direction)
-            depth[r0 * na:r1 * na] = np.where(hit.prim >= 0, cmax - hit.tfar, -np.inf)
+            hit = scene.run(origins, np.broadcast_to(direction, origins.shape).copy(), output=1)
+            depth[r0 * na:r1 * na] = np.where(hit["primID"] >= 0, cmax - hit["tfar"], -np.inf)
 
         starts = range(0, nb, rows_per_chunk)
         list(pool.map(chunk, starts) if parallel else map(chunk, starts))  # each chunk writes its own rows
@@ -163,7 +164,8 @@ class Renderer:
                  threads: int = 2, nice: int = 0) -> None:
         self.conditions = conditions
         self.seed = seed
-        self._scene = RayScene(mesh.triangles)
+        self._scene = rtcs.EmbreeScene()
+        TriangleMesh(self._scene, np.ascontiguousarray(mesh.triangles, dtype=np.float32))
         self._ids = np.concatenate([mesh.object_ids, np.zeros(1, dtype=np.int32)])  # index -1 -> 0 (sky)
         normals = mesh.normals
         base = mesh.colors.astype(np.float32).copy()
@@ -251,8 +253,9 @@ class Renderer:
                layers: "_FrameLayers") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Cast and shade the rays of one band of image rows: flat (N x 3) rgb, (N,) depth, (N,) ids."""
         c = self.conditions
-        hit = self._scene.cast(origin, dirs)  # the GIL is released while the rays are cast
-        prim, t = hit.prim, hit.tfar
+        origins = np.broadcast_to(origin, dirs.shape).copy()
+        hit = self._scene.run(origins, np.ascontiguousarray(dirs), output=1)
+        prim, t = hit["primID"], hit["tfar"]
         ok = prim >= 0
         # Work on every pixel (no boolean indexing, which is slow); misses read the sentinel row -1.
         face = np.where(ok, prim, -1)
