@@ -377,7 +377,7 @@ class OCSort:
 
     def copy(self) -> OCSort:
         """An independent copy of the tracker (every track's `_Tracklet.copy`; the frozen configuration
-        shared): what a snapshot needs, in a tenth of `copy.deepcopy`'s time."""
+        shared): what a snapshot needs, in an eighth of `copy.deepcopy`'s time (6 tracks)."""
         new = copy.copy(self)
         new._tracks = [t.copy() for t in self._tracks]
         return new

@@ -98,7 +98,7 @@ class Mask:
 
     def nonzero(self) -> tuple[np.ndarray, np.ndarray]:
         """Rows and columns of the set pixels in row-major order, as `np.nonzero(pixels)`, searched within the
-        mask's box (a 2-D `np.nonzero` of a whole 320x240 frame takes ten times as long)."""
+        mask's box (a 2-D `np.nonzero` of a whole 320x240 mask takes nine times as long)."""
         b = self._bounds()
         if b is None:
             return np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
