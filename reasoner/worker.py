@@ -23,7 +23,6 @@ from multiprocessing.connection import Client, Connection
 from typing import Any
 
 from mission.frame import Frame
-from tools.openmp import spin_briefly
 from tools.registry import Registry
 
 from . import wire
@@ -215,7 +214,6 @@ def main() -> None:
     environment, then serve. The imports (torch among them) are most of a start, and they need no
     configuration: done first, they overlap whatever the parent does before its first request."""
     key = bytes.fromhex(os.environ.pop(KEY_ENV))
-    spin_briefly()  # before torch loads: CarNet's idle OpenMP thread sleeps soon after each pass (tools.openmp)
     try:
         Registry.discover()
         # the default (neural) backends load CarNet's runtime, and torch, only when made: here, before connecting
