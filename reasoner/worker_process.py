@@ -43,16 +43,11 @@ log = logging.getLogger("neusis.sandbox")
 WORKER_MODULE = f"{__package__}.worker"
 
 #: Thread-pool settings of the worker's libraries (the caller's environment overrides them). Idle threads must
-#: not spin on the cores the simulator renders with. OpenMP (torch's libgomp) spins 3,000 times, about 0.1 ms,
-#: before a thread sleeps: long enough to bridge the gaps between the layers of a CarNet pass, short enough to
-#: leave the gap to the next frame to the others. By libgomp's default (300,000 spins, about 10 ms) CarNet's
-#: second thread spun through that gap, 54-60 ms of CPU per 320x240 pass; sleeping at once
-#: (OMP_WAIT_POLICY=PASSIVE, the setting before) costs 44-46 ms of CPU and 28-30 ms of wall per pass, against
-#: 42-47 ms and 22-26 ms with this (`benchmarks/openmp_wait.py`, issue 16, 2026-12-24). OpenCV runs in the
+#: not spin on the cores the simulator renders with: OpenMP (torch) waits passively, and OpenCV runs in the
 #: calling thread, since its pool's idle threads wait in a sched_yield loop; on the default 300 s mission that
 #: loop cost the worker 22 of its 61 s of CPU, 14 s of them in the kernel (issue 16, 2026-12-22). (CarNet's
 #: runtime sets the allocator itself: `tools.allocator`.)
-WORKER_THREAD_ENV = {"GOMP_SPINCOUNT": "3000", "OPENCV_FOR_THREADS_NUM": "1"}
+WORKER_THREAD_ENV = {"OMP_WAIT_POLICY": "PASSIVE", "OPENCV_FOR_THREADS_NUM": "1"}
 
 
 class SandboxError(RuntimeError):
