@@ -28,13 +28,15 @@ from grid import summed_seconds
 from neusis.provenance import recorded
 from neusis.bench_runs import COMPLETE
 
+from code_versions import COMMAND_FILE  # this folder's script (run as a script: its folder is on the path)
+
 
 def runs(bench: Path, prefix: str = "") -> dict[str, list[dict[str, Any]]]:
     """Configuration name (after `prefix`) -> the metrics of its finished runs."""
     out: dict[str, list[dict[str, Any]]] = {}
     for path in sorted(bench.glob("runs/*/*/metrics.json")):
         m = json.loads(path.read_text())
-        command = path.with_name("command.json")  # code_versions.py's: the whole command's seconds
+        command = path.with_name(COMMAND_FILE)  # code_versions.py's: the whole command's seconds
         if command.is_file():
             m["command_s"] = json.loads(command.read_text())["command_s"]
         if m.get("status") in COMPLETE:

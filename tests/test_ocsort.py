@@ -378,7 +378,6 @@ def test_iou_matrix_matches_box_iou():
     assert iou_matrix(np.empty((0, 4)), boxes).shape == (0, 12)
 
 
-
 def _frames(rng: np.random.Generator, n: int) -> list[list[Detection]]:
     """n frames of up to 6 cars drifting, each seen in 3 frames of 4 (tracks coast, die, come back)."""
     starts = rng.uniform(60, 260, (6, 2))
