@@ -69,14 +69,16 @@ def main() -> int:
                 run_dir = args.out / name.replace("/", "_") / "runs" / config_name / str(seed)
                 if finished_metrics(run_dir) is not None:
                     continue
+                shutil.rmtree(run_dir, ignore_errors=True)  # an unfinished run: flown again from scratch
+                # No --force, so that versions older than that flag run too.
                 cmd = [sys.executable, "-m", "neusis.cli", "run", "--seed", str(seed), "--config", config_arg,
-                       "--out", str(run_dir.resolve()), "--quiet", "--force"]
+                       "--out", str(run_dir.resolve()), "--quiet"]
                 if args.cache_dir:
                     cmd += ["--cache-dir", str(Path(args.cache_dir).resolve())]
                 t0 = time.perf_counter()
                 rc = subprocess.run(cmd, cwd=tree, env={**os.environ, "PYTHONPATH": str(tree)}).returncode
                 seconds = time.perf_counter() - t0
-                if finished_metrics(run_dir) is not None:  # beside a run only (--force empties only a run's folder)
+                if finished_metrics(run_dir) is not None:  # beside a finished run only
                     (run_dir / COMMAND_FILE).write_text(json.dumps({"command_s": round(seconds, 3)}) + "\n")
                 print(f"{seed} {name}: exit {rc} [{seconds:.1f} s]", flush=True)
     finally:
