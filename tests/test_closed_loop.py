@@ -3,7 +3,8 @@
 `neusis bench` flies the `neusis` preset (CarNet, point cloud, OC-SORT, Bayesian world model, SNaC)
 and the `baseline` preset (weak perception, bbox centre, no world model, lawnmower) on the 4 scenarios
 of the `smoke` suite (`neusis/suites.toml`: two by clear day, one in fog and one in snow by day),
-exactly as a user runs it. Missions are deterministic (seeded simulator, CP-SAT in deterministic
+exactly as a user runs it (the same bench shows how a bench names the suite it flew, and feeds the
+`bench_figures` notebook). Missions are deterministic (seeded simulator, CP-SAT in deterministic
 time), so the figures are the same on every run. The floors sit below what the system scores today,
 so that a sound change may lose one scenario's EOIs (the mean falls to 75), and a change that loses
 more fails here.
@@ -12,9 +13,14 @@ more fails here.
 from __future__ import annotations
 
 import csv
+import json
 import statistics
+from dataclasses import dataclass
+from pathlib import Path
 
+import nbformat
 import pytest
+from nbclient import NotebookClient
 
 from neusis.cli import main
 from neusis.bench_runs import COMPLETE
@@ -29,8 +35,16 @@ FLOORS = {"success": 70.0, "F1 offline": 70.0}
 GAP = 10.0
 
 
+@dataclass(frozen=True)
+class Bench:
+    """The bench's folder and its results.csv rows by configuration."""
+
+    out: Path
+    rows: dict[str, list[dict[str, str]]]
+
+
 @pytest.fixture(scope="module")
-def bench(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[dict[str, str]]]:
+def bench(tmp_path_factory: pytest.TempPathFactory) -> Bench:
     out = tmp_path_factory.mktemp("closed_loop")
     assert main(["bench", "--suite", SUITE, "--configs", "neusis,baseline", "--out", str(out / "bench"),
                  "--workers", "2", "--cache-dir", str(out / "cache")]) == 0
@@ -38,7 +52,7 @@ def bench(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[dict[str, 
     with (out / "bench" / "results.csv").open() as f:
         for row in csv.DictReader(f):
             rows.setdefault(row["config"], []).append(row)
-    return rows
+    return Bench(out / "bench", rows)
 
 
 def mean(rows: list[dict[str, str]], column: str) -> float:
@@ -46,19 +60,55 @@ def mean(rows: list[dict[str, str]], column: str) -> float:
 
 
 @pytest.mark.slow
-def test_every_mission_ran_to_its_end(bench: dict[str, list[dict[str, str]]]) -> None:
+def test_every_mission_ran_to_its_end(bench: Bench) -> None:
     for config in ("neusis", "baseline"):
-        assert [r["status"] in COMPLETE for r in bench[config]] == [True] * len(get_suite(SUITE).entries), bench[config]
-        assert all(float(r["KOZ violations"]) == 0 for r in bench[config])
+        rows = bench.rows[config]
+        assert [r["status"] in COMPLETE for r in rows] == [True] * len(get_suite(SUITE).entries), rows
+        assert all(float(r["KOZ violations"]) == 0 for r in rows)
+
+
+@pytest.mark.slow
+def test_the_bench_names_the_suite_and_writes_its_scenarios(bench: Bench) -> None:
+    suite = get_suite(SUITE)
+    for rows in bench.rows.values():
+        assert sorted(r["scenario"] for r in rows) == sorted(e.label for e in suite.entries)
+    assert f"Suite `{SUITE}` version {suite.version}, {len(suite.entries)} scenarios (" in \
+        (bench.out / "results.md").read_text()
+    for entry in suite.entries:
+        scenario = json.loads((bench.out / "scenarios" / f"{entry.label}.json").read_text())
+        assert scenario["world"]["seed"] == entry.seed
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("column", sorted(FLOORS))
-def test_the_full_system_stays_above_its_floor(bench: dict[str, list[dict[str, str]]], column: str) -> None:
-    assert mean(bench["neusis"], column) >= FLOORS[column], bench["neusis"]
+def test_the_full_system_stays_above_its_floor(bench: Bench, column: str) -> None:
+    assert mean(bench.rows["neusis"], column) >= FLOORS[column], bench.rows["neusis"]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("column", sorted(FLOORS))
-def test_the_baseline_stays_below_the_full_system(bench: dict[str, list[dict[str, str]]], column: str) -> None:
-    assert mean(bench["baseline"], column) < mean(bench["neusis"], column) - GAP, bench
+def test_the_baseline_stays_below_the_full_system(bench: Bench, column: str) -> None:
+    assert mean(bench.rows["baseline"], column) < mean(bench.rows["neusis"], column) - GAP, bench.rows
+
+
+#: The notebook that draws a bench folder's figures; its first code cell names the folder (`BENCH = None`: fly one).
+FIGURES_NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "bench_figures.ipynb"
+
+
+@pytest.mark.slow
+def test_the_bench_figures_notebook_draws_this_bench(bench: Bench, tmp_path: Path) -> None:
+    """The notebook, with its first cell set to this bench as the notebook tells a user to, runs top to bottom
+    and reads all of the bench's runs (the other notebooks run in tests/test_notebooks.py)."""
+    nb = nbformat.read(FIGURES_NOTEBOOK, as_version=4)
+    cell = next(c for c in nb.cells if c.cell_type == "code")
+    lines = cell.source.splitlines()
+    assert sum(line.startswith(("BENCH = None", "CONFIGS = None")) for line in lines) == 2, cell.source
+    cell.source = "\n".join(f"BENCH = Path({str(bench.out)!r})" if line.startswith("BENCH = None") else
+                            'CONFIGS = ["neusis", "baseline"]' if line.startswith("CONFIGS = None") else line
+                            for line in lines)
+    NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.output_type == "error"]
+    runs = sum(len(rows) for rows in bench.rows.values())
+    assert any(f"{runs} runs of ['neusis', 'baseline']" in o.get("text", "") for o in outputs if o.output_type == "stream")
+    assert sum(o.output_type == "display_data" and "image/png" in o.get("data", {}) for o in outputs) == 3

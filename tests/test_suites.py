@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import csv
-import json
 from collections import Counter
 from pathlib import Path
 
@@ -108,16 +106,3 @@ def test_suite_cli_lists_writes_and_rejects(tmp_path: Path, capsys) -> None:
     assert main(["suite", "write", "nope", "--out", str(tmp_path / "t")]) == 2
     assert "unknown suite 'nope'" in capsys.readouterr().err
 
-
-@pytest.mark.slow
-def test_bench_runs_a_suite_and_names_it(tmp_path: Path) -> None:
-    out = tmp_path / "b"
-    assert main(["bench", "--suite", "smoke", "--configs", "oracle", "--out", str(out), "--workers", "2",
-                 "--cache-dir", str(tmp_path / "c")]) == 0
-    with (out / "results.csv").open() as f:
-        rows = list(csv.DictReader(f))
-    assert sorted(r["scenario"] for r in rows) == sorted(e.label for e in get_suite("smoke").entries)
-    assert all(r["status"] in ("time_limit", "all_reported") for r in rows)
-    assert "Suite `smoke` version 1, 4 scenarios (" in (out / "results.md").read_text()
-    scenario = json.loads((out / "scenarios" / f"{rows[0]['scenario']}.json").read_text())
-    assert scenario["world"]["seed"] in {e.seed for e in get_suite("smoke").entries}
