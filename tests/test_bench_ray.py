@@ -43,7 +43,7 @@ def test_ray_and_local_backends_give_identical_runs(tmp_path: Path, local_ray, c
     args = ["--scenarios", str(scen), "--configs", f"neusis,{cfg}"]
     local_args = [*args, "--out", str(tmp_path / "local"), "--cache-dir", str(tmp_path / "cache-local")]
     ray_args = [*args, "--out", str(tmp_path / "ray"), "--cache-dir", str(tmp_path / "cache-ray")]  # each its own
-    t0 = time.perf_counter()                                         # programs: events say synthesized or cached
+    t0 = time.perf_counter()
     assert main(["bench", *local_args, "--workers", "2"]) == 0
     t_local = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -51,7 +51,11 @@ def test_ray_and_local_backends_give_identical_runs(tmp_path: Path, local_ray, c
     t_ray = time.perf_counter() - t0
     print(f"local backend {t_local:.1f} s, ray backend {t_ray:.1f} s (6 runs, 2 at a time)")
     report = io.StringIO()
-    assert compare(tmp_path / "local", tmp_path / "ray", frozenset(WALL_CLOCK), events=True, out=report) == 0, \
+    # Two runs at a time share a program cache: whether a run's program event says "synthesizer" (with its
+    # attempts) or "cache" depends on which of two concurrent runs asked first, on either backend. The
+    # program's key, and everything the program does, must still be equal.
+    race = frozenset({"source", "attempts"})
+    assert compare(tmp_path / "local", tmp_path / "ray", frozenset(WALL_CLOCK) | race, events=True, out=report) == 0, \
         report.getvalue()
     assert "compare: 4 runs in both, 4 identical" in report.getvalue()  # the broken scenario has no metrics
     local, on_ray = _rows(tmp_path / "local"), _rows(tmp_path / "ray")
