@@ -20,11 +20,11 @@ from pathlib import Path
 
 import nbformat
 import pytest
-from nbclient import NotebookClient
 
 from neusis.cli import main
 from neusis.bench_runs import COMPLETE
 from neusis.suites import get_suite
+from tests.notebook_run import execute
 
 SUITE = "smoke"
 #: Mean over the scenarios, in percent. Measured on 2026-12-24 (the Table I bench on `standard`, of which
@@ -72,8 +72,7 @@ def test_the_bench_names_the_suite_and_writes_its_scenarios(bench: Bench) -> Non
     suite = get_suite(SUITE)
     for rows in bench.rows.values():
         assert sorted(r["scenario"] for r in rows) == sorted(e.label for e in suite.entries)
-    assert f"Suite `{SUITE}` version {suite.version}, {len(suite.entries)} scenarios (" in \
-        (bench.out / "results.md").read_text()
+    assert "Suite `smoke` version 1, 4 scenarios (" in (bench.out / "results.md").read_text()
     for entry in suite.entries:
         scenario = json.loads((bench.out / "scenarios" / f"{entry.label}.json").read_text())
         assert scenario["world"]["seed"] == entry.seed
@@ -101,14 +100,15 @@ def test_the_bench_figures_notebook_draws_this_bench(bench: Bench, tmp_path: Pat
     and reads all of the bench's runs (the other notebooks run in tests/test_notebooks.py)."""
     nb = nbformat.read(FIGURES_NOTEBOOK, as_version=4)
     cell = next(c for c in nb.cells if c.cell_type == "code")
+    settings = {"BENCH = None": f"BENCH = Path({str(bench.out)!r})",
+                "CONFIGS = None": 'CONFIGS = ["neusis", "baseline"]'}
     lines = cell.source.splitlines()
-    assert sum(line.startswith(("BENCH = None", "CONFIGS = None")) for line in lines) == 2, cell.source
-    cell.source = "\n".join(f"BENCH = Path({str(bench.out)!r})" if line.startswith("BENCH = None") else
-                            'CONFIGS = ["neusis", "baseline"]' if line.startswith("CONFIGS = None") else line
+    assert sum(line.startswith(tuple(settings)) for line in lines) == len(settings), cell.source
+    cell.source = "\n".join(next((new for old, new in settings.items() if line.startswith(old)), line)
                             for line in lines)
-    NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
-    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    outputs = execute(nb, tmp_path)
     assert not [o for o in outputs if o.output_type == "error"]
     runs = sum(len(rows) for rows in bench.rows.values())
-    assert any(f"{runs} runs of ['neusis', 'baseline']" in o.get("text", "") for o in outputs if o.output_type == "stream")
+    printed = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+    assert f"{runs} runs of ['neusis', 'baseline']" in printed
     assert sum(o.output_type == "display_data" and "image/png" in o.get("data", {}) for o in outputs) == 3

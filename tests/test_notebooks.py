@@ -6,21 +6,20 @@ from pathlib import Path
 
 import nbformat
 import pytest
-from nbclient import NotebookClient
+
+from tests.notebook_run import execute
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 #: Run elsewhere on a bench that a test flies anyway (tests/test_closed_loop.py), not on a bench of its own.
 ON_ANOTHER_TESTS_BENCH = {"bench_figures"}
+RUN_HERE = [p for p in NOTEBOOKS if p.stem not in ON_ANOTHER_TESTS_BENCH]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path", [p for p in NOTEBOOKS if p.stem not in ON_ANOTHER_TESTS_BENCH],
-                         ids=[p.stem for p in NOTEBOOKS if p.stem not in ON_ANOTHER_TESTS_BENCH])
+@pytest.mark.parametrize("path", RUN_HERE, ids=[p.stem for p in RUN_HERE])
 def test_notebook_runs(path: Path, tmp_path: Path) -> None:
-    nb = nbformat.read(path, as_version=4)
-    NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
-    assert not errors
+    outputs = execute(nbformat.read(path, as_version=4), tmp_path)
+    assert not [o for o in outputs if o.output_type == "error"]
 
 
 def test_there_are_notebooks() -> None:
