@@ -7,8 +7,12 @@ and no tool call starts after it. Its
 handler is installed only around a timed run and the previous one restored after, and only in the
 main thread (elsewhere programs run untimed). Tool results are shared between the programs of a
 frame, read-only (containers copied for each program); each program gets its own instance of every
-stateful tool. Every run executes the program's top level afresh, so nothing a program builds
-survives to its next run, and an `except` clause cannot catch a resource error (`RESOURCE_ERRORS`).
+stateful tool. Two programs whose own instances are in the same state (they have had the same calls since
+the mission began) and that call it with the same arguments in a frame get the same result: the second
+takes a copy of the first's new state instead of computing it again (`Executor._adopt`; bit for bit what it
+would have computed, since a stateful backend is deterministic). Every run executes the program's top level
+afresh, so nothing a program builds survives to its next run, and an `except` clause cannot catch a resource
+error (`RESOURCE_ERRORS`).
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import __future__
 import ast
 import dataclasses
 import gc
+import itertools
 import reprlib
 import signal
 import sys
@@ -30,7 +35,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from mission.frame import Frame
-from tools.toolkit import keeps_state
+from tools.toolkit import keeps_state, stateful_backends_rewind
 from tools.types import Detection
 
 from .contract import ProgramContract, ToolError
@@ -99,6 +104,9 @@ class _State:
     expired: bool = False
     memo: dict[Any, Any] = field(default_factory=dict)
     tracked: dict[str, Any] = field(default_factory=dict)
+    # (tool, state token before, argument key) -> (state token after, result, the instance that computed it,
+    # args, kwargs): this frame's calls of programs' own stateful tools, for programs in the same state
+    advanced: dict[Any, Any] = field(default_factory=dict)
     prints: list[str] = field(default_factory=list)
     calls: list[ToolCall] | None = None
     tool_seconds: dict[str, float] = field(default_factory=dict)
@@ -112,6 +120,11 @@ def _key(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return tuple(_key(v) for v in value)
     return ("id", id(value))
+
+
+def _shares_state(impl: object) -> bool:
+    """A stateful backend instance whose state can be copied into another (`snapshot()` / `restore(state)`)."""
+    return keeps_state(impl) and stateful_backends_rewind(impl)
 
 
 def _frozen(value: Any) -> Any:
@@ -238,6 +251,10 @@ class Executor:
         doubles = {**tools, **contract_doubles(contract.tools)}
         self._doubles = {name: self._wrap(name, impl, "trial") for name, impl in doubles.items()}
         self._own: dict[str, dict[str, Callable[..., Any]]] = {}  # program key -> its own stateful tools
+        # (program key, tool) -> token of its own instance's state: equal tokens, equal states (0: as made or
+        # reset; a new token for every call computed, the donor's after a copy of its state; `_adopt`)
+        self._tokens: dict[tuple[str, str], int] = {}
+        self._new_token = itertools.count(1).__next__
         self.programs: dict[str, CompiledProgram] = {}
         self.between_tools: Callable[[], None] | None = None
         """Called after each tool call that ran (not one the memo answered), where the timer cannot stop it:
@@ -262,6 +279,17 @@ class Executor:
             if stateful and scope in state.tracked:
                 raise ToolError(f"{name} was already called in this frame with other detections; call it once per frame")
             _check_tool_inputs(name, args, kwargs)
+            own = stateful and bool(scope) and _shares_state(impl)
+            if own:
+                token = (scope, name)
+                before = (name, self._tokens.get(token, 0), key[2:])
+                adopted = self._adopt(token, impl, state.advanced.get(before))
+                if adopted is not None:
+                    state.tracked[scope] = key
+                    if state.calls is not None:
+                        state.calls.append(ToolCall(name, args, adopted, 0.0, True, dict(kwargs)))
+                    return _handout(adopted)
+                self._tokens[token] = self._new_token()  # changing: until it returns, equal to no other state
             shared = not (stateful and scope)  # a program's own tool may be stopped inside: only its state suffers
             state.in_tool += shared
             t0 = time.perf_counter()
@@ -283,6 +311,8 @@ class Executor:
             if state.expired:
                 raise SandboxTimeout()
             state.memo[key] = (out, args, kwargs)  # the arguments stay alive: their ids stay unique
+            if own:
+                state.advanced[before] = (self._tokens[token], out, impl)
             if state.calls is not None:
                 state.calls.append(ToolCall(name, args, out, time.perf_counter() - t0, False, dict(kwargs)))
             if stateful:
@@ -293,6 +323,19 @@ class Executor:
         call.__qualname__ = name
         call.__doc__ = getattr(impl, "__doc__", None)
         return call
+
+    def _adopt(self, token: tuple[str, str], impl: Any, advanced: tuple[int, Any, Any] | None) -> Any:
+        """When another program's own instance, from the state this one is in, already made this call in this
+        frame (`advanced`): copy its new state into `impl` and return its result; else None."""
+        if advanced is None:
+            return None
+        after, out, donor = advanced
+        t0 = time.perf_counter()
+        self._tokens[token] = self._new_token()  # being copied: a copy cut short equals no other state
+        impl.restore(donor.snapshot())
+        self._tokens[token] = after
+        self.state.tool_seconds[token[1]] = self.state.tool_seconds.get(token[1], 0.0) + time.perf_counter() - t0
+        return out
 
     def warm_up(self) -> None:
         """Call `find` on a synthetic frame, and on a second one prefetched (`prefetching`), so that the tools'
@@ -452,6 +495,7 @@ class Executor:
         """Forget the previous frame's tool results; programs get `frame` without its ground truth (seg)."""
         self.state.memo = {}
         self.state.tracked = {}
+        self.state.advanced = {}
         self.state.full_frame = frame
         self.state.program_frame = dataclasses.replace(frame, seg=None) if frame is not None else None
 
@@ -470,16 +514,17 @@ class Executor:
         if isinstance(compiled, ProgramError):
             return ExecResult(error=compiled)
         st = self.state
-        saved = (st.memo, st.tracked, st.full_frame, st.program_frame)
+        saved = (st.memo, st.tracked, st.advanced, st.full_frame, st.program_frame)
         self.begin_frame()
         try:
             return self._run(compiled, "trial", trial_frame(), query)
         finally:
-            st.memo, st.tracked, st.full_frame, st.program_frame = saved
+            st.memo, st.tracked, st.advanced, st.full_frame, st.program_frame = saved
 
     def reset(self) -> None:
         """Forget per-mission tool state: the shared tools' and every program's own (trackers)."""
         self.begin_frame()
+        self._tokens.clear()  # every instance back as made
         if self._kit is not None:
             self._kit.reset()
         for own in self._own.values():
@@ -500,13 +545,14 @@ class Executor:
         assert self._kit is not None
         own = {key: {name: impl.snapshot() for name, impl in tools.items() if keeps_state(impl)}
                for key, tools in self._own.items()}
-        return self._kit.snapshot(), own
+        return self._kit.snapshot(), own, dict(self._tokens)
 
     def restore(self, saved: object) -> None:
         """Put back the tool state `snapshot` took; the next frame starts afresh (no memoised results)."""
         assert self._kit is not None
-        shared, own = saved  # type: ignore[misc]
+        shared, own, tokens = saved  # type: ignore[misc]
         self._kit.restore(shared)
+        self._tokens = dict(tokens)  # an instance made after the snapshot is reset below: token 0, as made
         for key, tools in self._own.items():
             for name, impl in tools.items():
                 if name in own.get(key, {}):

@@ -1,0 +1,110 @@
+"""Programs whose own trackers are in the same state share a frame's `track` call (`reasoner.executor`): each
+gets the track ids its own tracker would have given, and a program that called it differently, or not at all,
+goes on from its own state."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mission.descriptions import parse_description
+from mission.generator import GeneratorRequest, generate_scenario
+from neusis.flights import flight_poses
+from reasoner.program import EOIQuery, Program
+from reasoner.sandbox_config import SandboxConfig
+from reasoner.sandbox_tools import build_executor
+from sim.simulator import BuiltinSimulator, SimConfig
+from tools.toolkit import ToolConfig, ToolResources
+
+QUERY = EOIQuery.from_description("e", parse_description("a red SUV"))
+#: Cheap real tools: the classical detector, bbox-centre points, OC-SORT with its camera-motion compensation.
+TOOLS = ToolConfig(backends={"find": "classical"})
+FRAMES = 8
+#: What the varying program does with the tracker in a frame.
+MODES = ("all", "first", "none")
+
+
+def program(pattern: tuple[str, ...] = ()) -> Program:
+    """Tracks every detection; with a `pattern`, frame i's mode instead: all of them, the first only, or no call."""
+    return Program(
+        f"PATTERN = {pattern!r}\n"
+        "def find_eoi(frame, query):\n"
+        "    detections = find(frame, 'car')\n"
+        "    mode = PATTERN[frame.index] if PATTERN else 'all'\n"
+        "    if mode == 'none':\n"
+        "        return []\n"
+        "    tracks = track(frame, detections if mode == 'all' else detections[:1])\n"
+        "    return [Candidate(t.detection, project_to_3d(frame, t.detection, 'bbox_center'), track_id=t.id)\n"
+        "            for t in tracks]\n")
+
+
+@pytest.fixture(scope="module")
+def frames():
+    """Eight consecutive frames (20 m apart) of the scripted flight over evaluation scenario 50001, indexed 0-7:
+    cars in view, and track ids that last several frames."""
+    scenario = generate_scenario(GeneratorRequest(seed=50001))
+    sim = BuiltinSimulator(SimConfig())
+    sim.reset(scenario)
+    poses = flight_poses(scenario)
+    out = [dataclasses.replace(sim.render(p), index=i) for i, p in enumerate(poses[40:40 + FRAMES])]
+    sim.close()
+    return out
+
+
+def fly(programs: dict[str, Program], frames) -> dict[str, list[tuple[tuple[int | None, ...], bool]]]:
+    """Every program on every frame, in the order given, in one executor: per program and frame, the track ids of
+    its candidates and whether its `track` call was answered from another program's (trace)."""
+    ex = build_executor(TOOLS, ToolResources(), SandboxConfig(time_budget_ms=20000, trace=True))
+    for key, prog in programs.items():
+        assert ex.load(key, prog) is None
+    out: dict[str, list] = {key: [] for key in programs}
+    for frame in frames:
+        ex.begin_frame(frame)
+        for key in programs:
+            res = ex.run(key, frame, QUERY)
+            assert res.ok, res.error
+            shared = any(c.tool == "track" and c.shared for c in res.calls)
+            out[key].append((tuple(c.track_id for c in res.candidates), shared))
+    return out
+
+
+def ids(flown: list[tuple[tuple[int | None, ...], bool]]) -> list[tuple[int | None, ...]]:
+    return [i for i, _ in flown]
+
+
+def test_identical_programs_share_every_call_and_get_their_own_trackers_ids(frames) -> None:
+    alone = fly({"a": program()}, frames)["a"]
+    assert sum(len(i) for i in ids(alone)) > FRAMES  # cars detected: there is something to track
+    assert any(i for i in ids(alone)[1:] if set(i) & set(ids(alone)[0]))  # and ids that last
+    together = fly({"a": program(), "b": program(), "c": program()}, frames)
+    assert ids(together["a"]) == ids(together["b"]) == ids(together["c"]) == ids(alone)
+    assert [s for _, s in together["a"]] == [False] * FRAMES
+    assert [s for _, s in together["b"]] == [s for _, s in together["c"]] == [True] * FRAMES
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(pattern=st.lists(st.sampled_from(MODES), min_size=FRAMES, max_size=FRAMES).map(tuple),
+       first=st.booleans())
+def test_a_program_that_tracks_otherwise_gets_what_it_gets_alone(frames, pattern, first) -> None:
+    """A program that tracks fewer detections, or skips the tracker, in some frames (before or after the others
+    in each frame): its ids are those it gets alone, and so are the others'; it shares calls only until it
+    first does otherwise."""
+    alone = ids(fly({"v": program(pattern)}, frames)["v"])
+    plain = ids(fly({"a": program()}, frames)["a"])
+    order = {"v": program(pattern), "a": program(), "b": program()}
+    if not first:
+        order = {"a": order["a"], "v": order["v"], "b": order["b"]}
+    together = fly(order, frames)
+    assert ids(together["v"]) == alone
+    assert ids(together["a"]) == ids(together["b"]) == plain
+    diverged = next((i for i, m in enumerate(pattern) if m != "all"), FRAMES)
+    expected = [i < diverged for i, m in enumerate(pattern) if m != "none"]
+    shared_v = [s for (_, s), m in zip(together["v"], pattern) if m != "none"]
+    if first:  # nobody has called yet in the frame: the first caller computes
+        assert shared_v == [False] * len(shared_v)
+        assert [s for _, s in together["a"]] == [i < diverged for i in range(FRAMES)]
+    else:
+        assert shared_v == expected
