@@ -81,7 +81,8 @@ class ExecResult:
     prints: tuple[str, ...] = ()
     calls: tuple[ToolCall, ...] = ()
     tool_seconds: Mapping[str, float] = field(default_factory=dict)
-    """Seconds spent in each tool during the run; a result another run of the frame computed first costs nothing."""
+    """Seconds spent in each tool during the run; a result another run of the frame computed first costs nothing,
+    a tracker's state copied from another program's (`Executor._adopt`) the copy."""
 
     @property
     def ok(self) -> bool:
@@ -104,8 +105,8 @@ class _State:
     expired: bool = False
     memo: dict[Any, Any] = field(default_factory=dict)
     tracked: dict[str, Any] = field(default_factory=dict)
-    # (tool, state token before, argument key) -> (state token after, result, the instance that computed it,
-    # args, kwargs): this frame's calls of programs' own stateful tools, for programs in the same state
+    # (tool, state token before, argument key) -> (state token after, result, the instance that computed it):
+    # this frame's calls of programs' own stateful tools, for another program in the same state (`_adopt`)
     advanced: dict[Any, Any] = field(default_factory=dict)
     prints: list[str] = field(default_factory=list)
     calls: list[ToolCall] | None = None
