@@ -8,11 +8,11 @@ handler is installed only around a timed run and the previous one restored after
 main thread (elsewhere programs run untimed). Tool results are shared between the programs of a
 frame, read-only (containers copied for each program); each program gets its own instance of every
 stateful tool. Two programs whose own instances are in the same state (they have had the same calls since
-the mission began) and that call it with the same arguments in a frame get the same result: the second
-takes a copy of the first's new state instead of computing it again (`Executor._adopt`; bit for bit what it
-would have computed, since a stateful backend is deterministic). Every run executes the program's top level
-afresh, so nothing a program builds survives to its next run, and an `except` clause cannot catch a resource
-error (`RESOURCE_ERRORS`).
+the mission began) and that call it with the same argument objects in a frame (the detections `find` shared)
+get the same result: the second takes a copy of the first's new state instead of computing it again
+(`Executor._adopt`; bit for bit what it would have computed, since a stateful backend is deterministic).
+Every run executes the program's top level afresh, so nothing a program builds survives to its next run,
+and an `except` clause cannot catch a resource error (`RESOURCE_ERRORS`).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import ast
 import dataclasses
 import gc
 import itertools
+import math
 import reprlib
 import signal
 import sys
@@ -120,6 +121,16 @@ def _key(value: Any) -> Any:
         return value
     if isinstance(value, (list, tuple)):
         return tuple(_key(v) for v in value)
+    return ("id", id(value))
+
+
+def _identity(value: Any) -> Any:
+    """A key equal only for the same objects: str, int, float, bool and None by type and value (1, 1.0 and True
+    differ), tuples and lists item by item, anything else (a Detection, a frame) by identity."""
+    if isinstance(value, (str, int, float, bool, type(None))):
+        return (type(value), value, math.copysign(1.0, value) if isinstance(value, float) else None)
+    if isinstance(value, (list, tuple)):
+        return (type(value), tuple(_identity(v) for v in value))
     return ("id", id(value))
 
 
@@ -283,13 +294,15 @@ class Executor:
             own = stateful and bool(scope) and _shares_state(impl)
             if own:
                 token = (scope, name)
-                before = (name, self._tokens.get(token, 0), key[2:])
+                before = (name, self._tokens.get(token, 0), _identity(args), _identity(tuple(sorted(kwargs.items()))))
                 adopted = self._adopt(token, impl, state.advanced.get(before))
                 if adopted is not None:
+                    out, seconds = adopted
+                    state.memo[key] = (out, args, kwargs)  # a second call with these arguments: as if computed
                     state.tracked[scope] = key
                     if state.calls is not None:
-                        state.calls.append(ToolCall(name, args, adopted, 0.0, True, dict(kwargs)))
-                    return _handout(adopted)
+                        state.calls.append(ToolCall(name, args, out, seconds, True, dict(kwargs)))
+                    return _handout(out)
                 self._tokens[token] = self._new_token()  # changing: until it returns, equal to no other state
             shared = not (stateful and scope)  # a program's own tool may be stopped inside: only its state suffers
             state.in_tool += shared
@@ -325,18 +338,22 @@ class Executor:
         call.__doc__ = getattr(impl, "__doc__", None)
         return call
 
-    def _adopt(self, token: tuple[str, str], impl: Any, advanced: tuple[int, Any, Any] | None) -> Any:
+    def _adopt(self, token: tuple[str, str], impl: Any,
+               advanced: tuple[int, Any, Any] | None) -> tuple[Any, float] | None:
         """When another program's own instance, from the state this one is in, already made this call in this
-        frame (`advanced`): copy its new state into `impl` and return its result; else None."""
+        frame (`advanced`): copy its new state into `impl`; its result and the copy's seconds, else None."""
         if advanced is None:
             return None
         after, out, donor = advanced
         t0 = time.perf_counter()
         self._tokens[token] = self._new_token()  # being copied: a copy cut short equals no other state
-        impl.restore(donor.snapshot())
+        try:
+            impl.restore(donor.snapshot())
+        finally:
+            seconds = time.perf_counter() - t0
+            self.state.tool_seconds[token[1]] = self.state.tool_seconds.get(token[1], 0.0) + seconds
         self._tokens[token] = after
-        self.state.tool_seconds[token[1]] = self.state.tool_seconds.get(token[1], 0.0) + time.perf_counter() - t0
-        return out
+        return out, seconds
 
     def warm_up(self) -> None:
         """Call `find` on a synthetic frame, and on a second one prefetched (`prefetching`), so that the tools'

@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from mission.descriptions import parse_description
@@ -23,12 +23,14 @@ QUERY = EOIQuery.from_description("e", parse_description("a red SUV"))
 #: Cheap real tools: the classical detector, bbox-centre points, OC-SORT with its camera-motion compensation.
 TOOLS = ToolConfig(backends={"find": "classical"})
 FRAMES = 8
-#: What the varying program does with the tracker in a frame.
-MODES = ("all", "first", "none")
+#: What the varying program does with the tracker in a frame: all detections, the first only, no call, or
+#: copies of the detections (equal in value, other objects: not shared), or all of them asked twice.
+MODES = ("all", "first", "none", "copies", "twice")
 
 
 def program(pattern: tuple[str, ...] = ()) -> Program:
-    """Tracks every detection; with a `pattern`, frame i's mode instead: all of them, the first only, or no call."""
+    """Tracks every detection; with a `pattern`, frame i's mode (`MODES`) instead. A candidate's detection is the
+    one `find` gave, or the copy it tracked."""
     return Program(
         f"PATTERN = {pattern!r}\n"
         "def find_eoi(frame, query):\n"
@@ -36,9 +38,16 @@ def program(pattern: tuple[str, ...] = ()) -> Program:
         "    mode = PATTERN[frame.index] if PATTERN else 'all'\n"
         "    if mode == 'none':\n"
         "        return []\n"
-        "    tracks = track(frame, detections if mode == 'all' else detections[:1])\n"
-        "    return [Candidate(t.detection, project_to_3d(frame, t.detection, 'bbox_center'), track_id=t.id)\n"
-        "            for t in tracks]\n")
+        "    if mode == 'first':\n"
+        "        detections = detections[:1]\n"
+        "    if mode == 'copies':\n"
+        "        detections = [Detection(d.box, d.score, d.label) for d in detections]\n"
+        "    tracks = track(frame, detections)\n"
+        "    if mode == 'twice':\n"
+        "        tracks = track(frame, detections)\n"
+        "    ids = {t.detection: t.id for t in tracks}\n"
+        "    return [Candidate(d, project_to_3d(frame, d, 'bbox_center'), track_id=ids.get(d))\n"
+        "            for d in detections if any(t.detection is d for t in tracks)]\n")
 
 
 @pytest.fixture(scope="module")
@@ -54,9 +63,10 @@ def frames():
     return out
 
 
-def fly(programs: dict[str, Program], frames) -> dict[str, list[tuple[tuple[int | None, ...], bool]]]:
-    """Every program on every frame, in the order given, in one executor: per program and frame, the track ids of
-    its candidates and whether its `track` call was answered from another program's (trace)."""
+def fly(programs: dict[str, Program], frames) -> dict[str, list[tuple[tuple, bool]]]:
+    """Every program on every frame, in the order given, in one executor: per program and frame, its candidates'
+    track ids and its tracks in full (ids, boxes, ages, hits, frames unmatched, the detections' values), and
+    whether its first `track` call was answered from another program's (trace)."""
     ex = build_executor(TOOLS, ToolResources(), SandboxConfig(time_budget_ms=20000, trace=True))
     for key, prog in programs.items():
         assert ex.load(key, prog) is None
@@ -66,19 +76,24 @@ def fly(programs: dict[str, Program], frames) -> dict[str, list[tuple[tuple[int 
         for key in programs:
             res = ex.run(key, frame, QUERY)
             assert res.ok, res.error
-            shared = any(c.tool == "track" and c.shared for c in res.calls)
-            out[key].append((tuple(c.track_id for c in res.candidates), shared))
+            calls = [c for c in res.calls if c.tool == "track"]
+            tracks = tuple((t.id, t.box, t.age, t.hits, t.time_since_update,
+                            t.detection and (t.detection.box, t.detection.score, t.detection.label))
+                           for c in calls[:1] for t in c.result)
+            out[key].append(((tuple(c.track_id for c in res.candidates), tracks), bool(calls) and calls[0].shared))
     return out
 
 
-def ids(flown: list[tuple[tuple[int | None, ...], bool]]) -> list[tuple[int | None, ...]]:
+def ids(flown: list[tuple[tuple, bool]]) -> list[tuple]:
+    """Per frame, the candidates' track ids and the tracks in full."""
     return [i for i, _ in flown]
 
 
 def test_identical_programs_share_every_call_and_get_their_own_trackers_ids(frames) -> None:
     alone = fly({"a": program()}, frames)["a"]
-    assert sum(len(i) for i in ids(alone)) > FRAMES  # cars detected: there is something to track
-    assert any(i for i in ids(alone)[1:] if set(i) & set(ids(alone)[0]))  # and ids that last
+    first_ids = set(ids(alone)[0][0])
+    assert sum(len(i) for i, _ in ids(alone)) > FRAMES  # cars detected: there is something to track
+    assert any(set(i) & first_ids for i, _ in ids(alone)[1:])  # and ids that last
     together = fly({"a": program(), "b": program(), "c": program()}, frames)
     assert ids(together["a"]) == ids(together["b"]) == ids(together["c"]) == ids(alone)
     assert [s for _, s in together["a"]] == [False] * FRAMES
@@ -86,12 +101,13 @@ def test_identical_programs_share_every_call_and_get_their_own_trackers_ids(fram
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@example(pattern=("all", "twice", "all", "copies", "all", "all", "all", "all"), first=False)  # asks twice sharing
 @given(pattern=st.lists(st.sampled_from(MODES), min_size=FRAMES, max_size=FRAMES).map(tuple),
        first=st.booleans())
 def test_a_program_that_tracks_otherwise_gets_what_it_gets_alone(frames, pattern, first) -> None:
-    """A program that tracks fewer detections, or skips the tracker, in some frames (before or after the others
-    in each frame): its ids are those it gets alone, and so are the others'; it shares calls only until it
-    first does otherwise."""
+    """A program that tracks fewer detections, copies of them, or skips the tracker, or asks twice, in some frames
+    (before or after the others in each frame): its tracks are those it gets alone, and so are the others'; it
+    shares calls only until it first does otherwise (asking twice is not otherwise)."""
     alone = ids(fly({"v": program(pattern)}, frames)["v"])
     plain = ids(fly({"a": program()}, frames)["a"])
     order = {"v": program(pattern), "a": program(), "b": program()}
@@ -100,7 +116,7 @@ def test_a_program_that_tracks_otherwise_gets_what_it_gets_alone(frames, pattern
     together = fly(order, frames)
     assert ids(together["v"]) == alone
     assert ids(together["a"]) == ids(together["b"]) == plain
-    diverged = next((i for i, m in enumerate(pattern) if m != "all"), FRAMES)
+    diverged = next((i for i, m in enumerate(pattern) if m not in ("all", "twice")), FRAMES)
     expected = [i < diverged for i, m in enumerate(pattern) if m != "none"]
     shared_v = [s for (_, s), m in zip(together["v"], pattern) if m != "none"]
     if first:  # nobody has called yet in the frame: the first caller computes
