@@ -276,6 +276,8 @@ class Executor:
     def _wrap(self, name: str, impl: Callable[..., Any], scope: str = "") -> Callable[..., Any]:
         state = self.state
         stateful = name in STATEFUL_TOOLS
+        own = stateful and bool(scope) and _shares_state(impl)  # a program's own instance that another may copy
+        token = (scope, name)  # its state token's key in `_tokens`
 
         def call(*args: Any, **kwargs: Any) -> Any:
             if args and args[0] is state.program_frame and state.full_frame is not None:
@@ -291,9 +293,7 @@ class Executor:
             if stateful and scope in state.tracked:
                 raise ToolError(f"{name} was already called in this frame with other detections; call it once per frame")
             _check_tool_inputs(name, args, kwargs)
-            own = stateful and bool(scope) and _shares_state(impl)
             if own:
-                token = (scope, name)
                 before = (name, self._tokens.get(token, 0), _identity(args), _identity(tuple(sorted(kwargs.items()))))
                 adopted = self._adopt(token, impl, state.advanced.get(before))
                 if adopted is not None:

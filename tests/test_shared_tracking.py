@@ -4,15 +4,13 @@ goes on from its own state."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from mission.descriptions import parse_description
 from mission.generator import GeneratorRequest, generate_scenario
-from neusis.flights import flight_poses
+from neusis.flights import camera_frames, flight_poses
 from reasoner.program import EOIQuery, Program
 from reasoner.sandbox_config import SandboxConfig
 from reasoner.sandbox_tools import build_executor
@@ -57,8 +55,7 @@ def frames():
     scenario = generate_scenario(GeneratorRequest(seed=50001))
     sim = BuiltinSimulator(SimConfig())
     sim.reset(scenario)
-    poses = flight_poses(scenario)
-    out = [dataclasses.replace(sim.render(p), index=i) for i, p in enumerate(poses[40:40 + FRAMES])]
+    out = list(camera_frames(sim, flight_poses(scenario)[40:40 + FRAMES], dt_s=0.5))
     sim.close()
     return out
 
