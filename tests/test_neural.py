@@ -249,20 +249,26 @@ from tools.carnet import load_runtime
 torch.set_num_threads(1)
 rt = load_runtime(Path(sys.argv[1]))
 x = torch.rand(1, 4, 240, 320).contiguous(memory_format=torch.channels_last)
+faults = lambda: resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 with torch.inference_mode():
-    for _ in range(3):
+    for _ in range(10):  # warm up until the heap has grown to its size: a pass that takes no fresh page
+        start = faults()
         rt.model(x)
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        if faults() == start:
+            break
+    before = faults()
     for _ in range(5):
         rt.model(x)
-print((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 5)
+print((faults() - before) / 5)
 """
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc")
 def test_the_runtime_reuses_its_activations_instead_of_faulting_in_fresh_pages() -> None:
     """A loaded CarNet's forward passes at 320x240 take their memory from the heap: without `keep_freed_blocks`
-    each pass faulted in thousands of fresh pages (6,000 with the shipped network)."""
+    each pass faulted in thousands of fresh pages (6,000 with the shipped network). The heap grows to its size
+    over the first one to four passes (up to 2,000 faults a pass after the first), so the passes counted follow
+    the first that takes no fresh page."""
     import subprocess
 
     from tools.toolkit import CARNET_WEIGHTS, weights_file
