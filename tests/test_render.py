@@ -281,8 +281,8 @@ def _thread_nices() -> dict[int, int]:
         try:
             with open(f"/proc/self/task/{tid}/stat") as fh:
                 out[int(tid)] = int(fh.read().rsplit(")", 1)[1].split()[16])
-        except FileNotFoundError:  # a thread (another test's pool) that ended since the listing
-            continue
+        except (FileNotFoundError, ProcessLookupError):  # a thread (another test's pool) that ended since the
+            continue  # listing: before the open (ENOENT) or between the open and the read (ESRCH)
     return out
 
 
