@@ -256,10 +256,12 @@ with torch.inference_mode():
         rt.model(x)
         if faults() == start:
             break
-    before = faults()
-    for _ in range(5):
+    passes = []
+    for _ in range(7):
+        before = faults()
         rt.model(x)
-print((faults() - before) / 5)
+        passes.append(faults() - before)
+print(sorted(passes)[3])  # the median pass: one stray late growth of the heap does not move it
 """
 
 
@@ -268,7 +270,7 @@ def test_the_runtime_reuses_its_activations_instead_of_faulting_in_fresh_pages()
     """A loaded CarNet's forward passes at 320x240 take their memory from the heap: without `keep_freed_blocks`
     each pass faulted in thousands of fresh pages (6,000 with the shipped network). The heap grows to its size
     over the first one to four passes (up to 2,000 faults a pass after the first), so the passes counted follow
-    the first that takes no fresh page."""
+    the first that takes no fresh page, and the median of seven is compared."""
     import subprocess
 
     from tools.toolkit import CARNET_WEIGHTS, weights_file
