@@ -561,8 +561,16 @@ class Executor:
         if not self.rewindable:
             raise RuntimeError("a tool backend keeps state without snapshot()/restore(); frames cannot be undone")
         assert self._kit is not None
-        own = {key: {name: impl.snapshot() for name, impl in tools.items() if keeps_state(impl)}
-               for key, tools in self._own.items()}
+        taken: dict[tuple[str, int], object] = {}  # (tool, token) -> one snapshot for the instances in that state
+        own: dict[str, dict[str, object]] = {}
+        for key, tools in self._own.items():
+            own[key] = {}
+            for name, impl in tools.items():
+                if keeps_state(impl):
+                    state = (name, self._tokens.get((key, name), 0))
+                    if state not in taken:  # `restore` copies what it is given, so equal states share one
+                        taken[state] = impl.snapshot()
+                    own[key][name] = taken[state]
         return self._kit.snapshot(), own, dict(self._tokens)
 
     def restore(self, saved: object) -> None:

@@ -121,3 +121,39 @@ def test_a_program_that_tracks_otherwise_gets_what_it_gets_alone(frames, pattern
         assert [s for _, s in together["a"]] == [i < diverged for i in range(FRAMES)]
     else:
         assert shared_v == expected
+
+
+@pytest.mark.parametrize("diverges", [FRAMES // 2, 1])
+def test_a_snapshot_restores_each_programs_tracker_on_its_own(frames, diverges: int) -> None:
+    """The run-ahead snapshot taken after frame 4 of 8, put back, and the frames after it flown again, with three
+    programs of which one tracks only the first detection from frame `diverges` on: from the snapshot (4), when
+    their trackers were in one state and it is the others' no more after it; or from before (1), when its tracker
+    was in a state of its own at the snapshot. Each program gets what it got before, and what it gets alone."""
+    half = FRAMES // 2
+    pattern = ("all",) * diverges + ("first",) * (FRAMES - diverges)
+    programs = {"a": program(), "v": program(pattern), "b": program()}
+    ex = build_executor(TOOLS, ToolResources(), SandboxConfig(time_budget_ms=20000))
+    for key, prog in programs.items():
+        assert ex.load(key, prog) is None
+
+    def run(frame) -> dict[str, tuple]:
+        ex.begin_frame(frame)
+        out = {}
+        for key in programs:
+            res = ex.run(key, frame, QUERY)
+            assert res.ok, res.error
+            out[key] = tuple(c.track_id for c in res.candidates)
+        return out
+
+    for frame in frames[:half]:
+        run(frame)
+    saved = ex.snapshot()
+    first = [run(frame) for frame in frames[half:]]
+    ex.restore(saved)
+    again = [run(frame) for frame in frames[half:]]
+    assert again == first
+    alone_v = [cands for cands, _ in ids(fly({"v": program(pattern)}, frames)["v"])[half:]]
+    alone_a = [cands for cands, _ in ids(fly({"a": program()}, frames)["a"])[half:]]
+    assert [f["v"] for f in again] == alone_v
+    assert [f["a"] for f in again] == [f["b"] for f in again] == alone_a
+    assert any(f["v"] != f["a"] for f in again)  # the program that tracks otherwise got other ids

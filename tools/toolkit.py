@@ -84,7 +84,8 @@ def keeps_state(impl: object) -> bool:
 
 def stateful_backends_rewind(impl: object) -> bool:
     """A backend instance without state across frames, or one whose state can be saved and put back
-    (`snapshot()`, `restore(state)`): what running a frame ahead and undoing it needs."""
+    (`snapshot()`, `restore(state)`; `restore` copies the state and leaves it as it was, so one snapshot may be
+    restored into several instances): what running a frame ahead and undoing it needs."""
     if not keeps_state(impl):
         return True
     return callable(getattr(impl, "snapshot", None)) and callable(getattr(impl, "restore", None))
