@@ -263,9 +263,11 @@ def test_mission_equals_builtin(scenario, tmp_path: Path) -> None:
         ref.close()
     assert m_airsim["status"] == m_builtin["status"] == "time_limit" and m_airsim["frames"] == 40
     assert len(via.ticks) == len(direct.ticks) == 40
-    for a, b in zip(via.ticks, direct.ticks):
-        assert a[0] == b[0] and a[2:] == b[2:]  # time, KOZ events, collisions, idle, frame index, pixels
-        assert _near(a[1], b[1], 1e-6)
+    fields = ("t", "pose", "KOZ events", "collisions", "idle", "frame index", "pixel sum")
+    for i, (a, b) in enumerate(zip(via.ticks, direct.ticks)):
+        differ = {f: (x, y) for f, x, y in zip(fields, a, b) if f != "pose" and x != y}
+        assert not differ, f"tick {i}: AirSim against built-in {differ}"
+        assert _near(a[1], b[1], 1e-6), f"tick {i}: pose {a[1]} against {b[1]}"
     assert {k: v for k, v in m_airsim.items() if k not in MACHINE_KEYS} == \
         {k: v for k, v in m_builtin.items() if k not in MACHINE_KEYS}
     events = [_timeless([json.loads(line) for line in (tmp_path / d / "events.jsonl").read_text().splitlines()])

@@ -213,14 +213,14 @@ FOUR = [("e1", "a red SUV"), ("e2", "a blue sedan"), ("e3", "a car that is not w
 
 def test_a_server_that_never_answers_is_asked_once_per_mission(silent: SilentServer, sandbox: Sandbox,
                                                                 caplog) -> None:
-    r = reasoner(sandbox, openai_client(silent.url, timeout_s=0.3, max_retries=1))
+    r = reasoner(sandbox, openai_client(silent.url, timeout_s=1.0, max_retries=1))
     t0 = time.perf_counter()
     with caplog.at_level(logging.WARNING, "neusis.reasoner"):
         records = r.programs_for(FOUR)
     elapsed = time.perf_counter() - t0
     assert {rec.source for rec in records.values()} == {"synthesizer-fallback"}
     assert silent.requests == 2  # one request and its one retry; before: 2 per EOI, 8
-    assert elapsed < 2.0, elapsed  # before: 4 x 2 x 0.3 s and more
+    assert elapsed < 5.0, elapsed  # 2 x 1 s of waiting, and slack for a loaded machine; before: 4 x 2 x 1 s
     warned = [rec.getMessage() for rec in caplog.records if rec.levelno >= logging.WARNING]
     assert len(warned) == 1 and "not asking it again in this mission" in warned[0], warned
     assert r.llm_failure is not None and r.llm_failure.kind == "timeout"
@@ -330,6 +330,11 @@ print("answered", flush=True)
 '''
 
 
+#: From the stop signal to the process's exit, at most: well under a second on an idle machine, over 2 s seen
+#: on a loaded one; without the interruptible waits, the HTTP read's 20 s or the 30 s Retry-After.
+STOP_WITHIN_S = 6.0
+
+
 def _env() -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(ROOT)}
 
@@ -372,7 +377,7 @@ def _stop_when_asked(cmd: list[str], asked, sig: int, limit_s: float = 10.0) -> 
 def test_a_stop_gets_through_while_waiting_for_a_reply(silent: SilentServer) -> None:
     rc, seconds, err = _stop_when_asked([sys.executable, "-c", _WAITER, silent.url], lambda: silent.requests >= 1,
                                         signal.SIGTERM)
-    assert rc == 130 and seconds < 2.0, (rc, seconds, err)  # before: the HTTP read's 20 s, then the retries
+    assert rc == 130 and seconds < STOP_WITHIN_S, (rc, seconds, err)  # before: the HTTP read's 20 s, then the retries
 
 
 class RateLimited(LoopbackChatServer):
@@ -395,7 +400,7 @@ def test_a_stop_gets_through_a_retry_back_off() -> None:
                                             signal.SIGTERM)
     finally:
         server.close()
-    assert rc == 130 and seconds < 2.0, (rc, seconds, err)  # before: the whole 30 s Retry-After
+    assert rc == 130 and seconds < STOP_WITHIN_S, (rc, seconds, err)  # before: the whole 30 s Retry-After
 
 
 TRICKLE_S = 10.0
@@ -447,7 +452,7 @@ def test_the_timeout_bounds_the_whole_request() -> None:
         elapsed = time.perf_counter() - t0
     finally:
         server.close()
-    assert info.value.kind == "timeout" and elapsed < 3.0, elapsed  # before: as long as the server trickles
+    assert info.value.kind == "timeout" and elapsed < 6.0, elapsed  # 0.5 s and slack; before: the 10 s trickle
 
 
 @pytest.mark.slow  # a Python process that imports the reasoner: seconds
@@ -455,7 +460,7 @@ def test_neusis_reason_is_interrupted_while_waiting_for_the_llm(silent: SilentSe
     cmd = [sys.executable, "-m", "neusis", "reason", "a red SUV", "--llm", "openai", "--model", "coder",
            "--base-url", silent.url, "--timeout", "20", "--no-cache", "--no-trial"]
     rc, seconds, err = _stop_when_asked(cmd, lambda: silent.requests >= 1, signal.SIGINT)
-    assert rc == 130 and seconds < 2.0 and "neusis: interrupted" in err, (rc, seconds, err)
+    assert rc == 130 and seconds < STOP_WITHIN_S and "neusis: interrupted" in err, (rc, seconds, err)
 
 
 # --------------------------------------------------------------------------- a cache that cannot be written

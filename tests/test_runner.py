@@ -111,8 +111,9 @@ def test_stopping_a_run_still_leaves_final_files(tmp_path: Path) -> None:
 
 
 TESTS = Path(__file__).resolve().parent
-#: From the signal to the process's exit, at most (about 2.5 s measured; the rest is slack for a loaded machine).
-STOP_WITHIN_S = 3.0
+#: From the signal to the process's exit, at most: about 2.5 s measured on an idle machine (the 0.5 s stop deadline,
+#: the final files, the sandbox's teardown), the rest is slack for a loaded one; the slow tick would hold it 300 s.
+STOP_WITHIN_S = 8.0
 
 
 def _frame_files(pid: int) -> set[str]:
