@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -14,6 +14,8 @@ from tools.quantiles import median, percentiles
 _values = arrays(np.float64, st.integers(1, 300),
                  elements=st.one_of(st.floats(-1e6, 1e6, allow_nan=False, width=64),
                                     st.sampled_from([0.0, -0.0, 1.5, 2.25, 60.0, 1e-300])))
+#: Zeros of both signs, which compare equal: where each ends up after the partition decides the result's sign.
+_zeros = arrays(np.float64, st.integers(1, 40), elements=st.sampled_from([0.0, -0.0, 1.0]))
 _q = st.lists(st.one_of(st.sampled_from([0.0, 5.0, 50.0, 95.0, 100.0]), st.floats(0, 100)), min_size=1, max_size=4)
 
 
@@ -23,14 +25,17 @@ def _bits(x: object) -> bytes:
     return a.dtype.str.encode() + a.tobytes()
 
 
-@given(_values)
+@given(st.one_of(_values, _zeros))
 def test_the_median_is_numpys(values: np.ndarray) -> None:
     before = values.copy()
     assert _bits(median(values)) == _bits(np.median(values))
     assert _bits(values) == _bits(before)  # the input is not reordered
 
 
-@given(_values, _q)
+@given(st.one_of(_values, _zeros), _q)
+@example(np.array([-0.0]), [0.0])  # numpy's weight at the last index is 1 here: -0.0, not 0.0
+@example(np.array([-0.0] * 13 + [0.0] + [-0.0] * 3), [29.0])  # numpy's partition points, not only the bounds
+@example(np.array([1.0, -0.0]), [0.0, 100.0])
 def test_the_percentiles_are_numpys(values: np.ndarray, q: list[float]) -> None:
     assert _bits(percentiles(values, q)) == _bits(np.percentile(values, q))
 

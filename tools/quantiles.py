@@ -42,13 +42,18 @@ def percentiles(values: np.ndarray, q: Sequence[float]) -> np.ndarray:
         if not 0 <= p <= 100:
             raise ValueError(f"percentiles must be in [0, 100], got {p}")
         at = (n - 1) * (p / 100)  # numpy: (n - 1) * (q / 100), the virtual index
-        lo = n - 1 if at >= n - 1 else math.floor(at)
-        spots.append((at, lo, min(lo + 1, n - 1)))
-    part = np.partition(values, sorted({i for _, lo, hi in spots for i in (lo, hi)}))
+        if at >= n - 1:  # numpy takes index -1 for both bounds, so a weight of at - (-1) (>= 1)
+            spots.append((-1, -1, at + 1.0))
+        else:
+            lo = math.floor(at)
+            spots.append((lo, lo + 1, at - lo))
+    # numpy's own partition points (0, -1 and the bounds, sorted and unique): equal values that differ in bits,
+    # 0.0 and -0.0, end up where numpy's partition puts them
+    kth = sorted({0, -1, *(lo for lo, _, _ in spots), *(hi for _, hi, _ in spots)})
+    part = np.partition(values, kth)
     out = []
-    for at, lo, hi in spots:
+    for lo, hi, t in spots:
         a, b = float(part[lo]), float(part[hi])
-        t = at - lo if lo < n - 1 else 0.0  # past the last index numpy's weight is moot: a == b
         diff = b - a  # numpy's _lerp: from below for t < 0.5, from above otherwise
         out.append(b - diff * (1 - t) if t >= 0.5 else a + diff * t)
     return np.array(out)
