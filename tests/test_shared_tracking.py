@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from mission.descriptions import parse_description
 from mission.generator import GeneratorRequest, generate_scenario
 from neusis.flights import camera_frames, flight_poses
+from reasoner.executor import ExecResult, Executor
 from reasoner.program import EOIQuery, Program
 from reasoner.sandbox_config import SandboxConfig
 from reasoner.sandbox_tools import build_executor
@@ -60,19 +61,32 @@ def frames():
     return out
 
 
+def loaded(programs: dict[str, Program], trace: bool = False) -> Executor:
+    """One executor with every program loaded (the real cheap tools, a budget no frame reaches)."""
+    ex = build_executor(TOOLS, ToolResources(), SandboxConfig(time_budget_ms=20000, trace=trace))
+    for key, prog in programs.items():
+        assert ex.load(key, prog) is None
+    return ex
+
+
+def run_frame(ex: Executor, programs: dict[str, Program], frame) -> dict[str, ExecResult]:
+    """Every program on the frame, in the order given; each must succeed."""
+    ex.begin_frame(frame)
+    out = {}
+    for key in programs:
+        res = out[key] = ex.run(key, frame, QUERY)
+        assert res.ok, res.error
+    return out
+
+
 def fly(programs: dict[str, Program], frames) -> dict[str, list[tuple[tuple, bool]]]:
     """Every program on every frame, in the order given, in one executor: per program and frame, its candidates'
     track ids and its tracks in full (ids, boxes, ages, hits, frames unmatched, the detections' values), and
     whether its first `track` call was answered from another program's (trace)."""
-    ex = build_executor(TOOLS, ToolResources(), SandboxConfig(time_budget_ms=20000, trace=True))
-    for key, prog in programs.items():
-        assert ex.load(key, prog) is None
+    ex = loaded(programs, trace=True)
     out: dict[str, list] = {key: [] for key in programs}
     for frame in frames:
-        ex.begin_frame(frame)
-        for key in programs:
-            res = ex.run(key, frame, QUERY)
-            assert res.ok, res.error
+        for key, res in run_frame(ex, programs, frame).items():
             calls = [c for c in res.calls if c.tool == "track"]
             tracks = tuple((t.id, t.box, t.age, t.hits, t.time_since_update,
                             t.detection and (t.detection.box, t.detection.score, t.detection.label))
@@ -132,18 +146,10 @@ def test_a_snapshot_restores_each_programs_tracker_on_its_own(frames, diverges: 
     half = FRAMES // 2
     pattern = ("all",) * diverges + ("first",) * (FRAMES - diverges)
     programs = {"a": program(), "v": program(pattern), "b": program()}
-    ex = build_executor(TOOLS, ToolResources(), SandboxConfig(time_budget_ms=20000))
-    for key, prog in programs.items():
-        assert ex.load(key, prog) is None
+    ex = loaded(programs)
 
     def run(frame) -> dict[str, tuple]:
-        ex.begin_frame(frame)
-        out = {}
-        for key in programs:
-            res = ex.run(key, frame, QUERY)
-            assert res.ok, res.error
-            out[key] = tuple(c.track_id for c in res.candidates)
-        return out
+        return {key: tuple(c.track_id for c in res.candidates) for key, res in run_frame(ex, programs, frame).items()}
 
     for frame in frames[:half]:
         run(frame)
