@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/track_ablation.py 'DIR/*.pkl' [--radius 3] [--out FILE]
     .venv/bin/python benchmarks/track_ablation.py DIR --record CONFIG [--frames 300] [--out FILE]
     .venv/bin/python benchmarks/track_ablation.py 'DIR/*.pkl' --position-noise 0,1,2,3 [--track-gate 21.1] [--unmodelled] [--out FILE]
+    .venv/bin/python benchmarks/track_ablation.py 'DIR/*.pkl' --pose-error 1.5,60,1 [--track-gate 21.1] [--out FILE]
 
 With --record, DIR is a folder: the 12 flights of `benchmarks/calibration.py` are recorded into it through
 CONFIG's GRiD (a preset or a file, e.g. `default-bbox`: CarNet with bbox-centre projection, where 3D
@@ -22,6 +23,10 @@ noise (seeded per stream and level) is used with and without track ids. With --u
 stay as recorded, so the model believes its positions better than they are. Each --track-gate CHI2 adds a
 replay with track ids whose same-track association uses that looser gate (the tracker's id as evidence
 that the observation is its object's, beyond the nearest-object gate).
+
+With --pose-error BIAS_SD_M,TAU_S,HEADING_SD_DEG the error is instead the kind a UAV's navigation gives: every
+frame's camera pose off by a horizontal bias and a heading bias that drift slowly (`with_pose_error`), common to
+all of a frame's observations and not told to the model.
 """
 
 from __future__ import annotations
@@ -71,6 +76,42 @@ def with_position_noise(stream: Stream, sd_m: float, seed: int, modelled: bool =
     return dataclasses.replace(stream, frames=frames)
 
 
+def with_pose_error(stream: Stream, bias_sd_m: float, tau_s: float, heading_sd_deg: float, seed: int) -> Stream:
+    """The same stream as if every frame's camera pose were off by a navigation error the model is not told about:
+    a horizontal position bias and a heading bias, each a first-order Gauss-Markov process (sd `bias_sd_m`,
+    `heading_sd_deg`; correlation time `tau_s`), common to every observation of a frame; each observation's
+    ground position (and its depth samples) rotates about the camera by the heading error, then shifts by the
+    bias. The images, and so the tracker's ids, are as recorded (a pose bias barely changes frame-to-frame motion)."""
+    if bias_sd_m <= 0 and heading_sd_deg <= 0:
+        return stream
+    rng = np.random.default_rng(seed)
+    b = rng.normal(0.0, bias_sd_m, 2) if bias_sd_m > 0 else np.zeros(2)
+    h = float(rng.normal(0.0, math.radians(heading_sd_deg))) if heading_sd_deg > 0 else 0.0
+    last_t: float | None = None
+    frames = []
+    for fo in stream.frames:
+        if last_t is not None:
+            a = math.exp(-max(fo.t - last_t, 0.0) / tau_s)
+            q = math.sqrt(max(1.0 - a * a, 0.0))
+            b = a * b + q * rng.normal(0.0, bias_sd_m, 2) if bias_sd_m > 0 else b
+            h = a * h + q * float(rng.normal(0.0, math.radians(heading_sd_deg))) if heading_sd_deg > 0 else h
+        last_t = fo.t
+        c, s_ = math.cos(h), math.sin(h)
+        rot = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+        cam = np.asarray(fo.camera.position, dtype=np.float64)
+        shift = np.array([b[0], b[1], 0.0])
+
+        def moved(o):  # type: ignore[no-untyped-def]
+            p = o.point
+            xyz = cam + rot @ (p.xyz - cam) + shift
+            samples = None if p.samples is None else \
+                (cam + (p.samples.astype(np.float64) - cam) @ rot.T + shift).astype(np.float32)
+            return dataclasses.replace(o, point=dataclasses.replace(p, xyz=xyz, samples=samples))
+
+        frames.append(dataclasses.replace(fo, observations=tuple(moved(o) for o in fo.observations)))
+    return dataclasses.replace(stream, frames=frames)
+
+
 def figures(stream: Stream, radius_m: float, config: WorldModelConfig | None = None) -> Counter[str]:
     """Objects per true car, objects, correct offline and online reports of one replay (default world model
     unless `config`)."""
@@ -116,6 +157,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--unmodelled", action="store_true",
                     help="leave each observation's covariance as recorded: the noise is an error the model does not "
                          "know about (as a mask that leaks onto the ground, or a pose error)")
+    ap.add_argument("--pose-error", default=None, metavar="BIAS_SD_M,TAU_S,HEADING_SD_DEG",
+                    help="replay with a navigation error the model is not told about (`with_pose_error`) instead of "
+                         "--position-noise")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
     try:
@@ -126,6 +170,18 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--position-noise: each level must be a finite number >= 0, got {args.position_noise!r}")
     if any(not (math.isfinite(g) and g > 0) for g in args.track_gate):
         ap.error(f"--track-gate: each gate must be a finite number > 0, got {args.track_gate}")
+    pose_error: tuple[float, float, float] | None = None
+    if args.pose_error:
+        try:
+            bias, tau, heading = (float(v) for v in args.pose_error.split(","))
+        except ValueError:
+            ap.error(f"--pose-error: three comma-separated numbers (bias sd m, tau s, heading sd deg), "
+                     f"got {args.pose_error!r}")
+        if not all(math.isfinite(v) and v >= 0 for v in (bias, tau, heading)) or tau <= 0:
+            ap.error(f"--pose-error: sds must be >= 0 and tau > 0, got {args.pose_error!r}")
+        if levels != [0.0]:
+            ap.error("--pose-error replaces --position-noise: give one or the other")
+        pose_error = (bias, tau, heading)
     if args.record:
         record_flights(Path(args.streams), args.record, args.frames)
         args.streams = str(Path(args.streams) / f"{load_config(args.record).name}-*-{args.frames}f.pkl")
@@ -137,7 +193,11 @@ def main(argv: list[str] | None = None) -> int:
     for p in paths:
         recorded = Stream.load(Path(p))
         for sd in levels:
-            s = with_position_noise(recorded, sd, zlib.crc32(f"{Path(p).name}/{sd}".encode()), not args.unmodelled)
+            if pose_error is not None:
+                s = with_pose_error(recorded, *pose_error, zlib.crc32(f"{Path(p).name}/{args.pose_error}".encode()))
+            else:
+                s = with_position_noise(recorded, sd, zlib.crc32(f"{Path(p).name}/{sd}".encode()),
+                                        not args.unmodelled)
             variants = [("track ids", s, None), ("no track ids", without_track_ids(s), None),
                         *((f"track ids, track gate {g:g}", s, WorldModelConfig(track_gate_chi2=g))
                           for g in args.track_gate)]
@@ -156,7 +216,9 @@ def main(argv: list[str] | None = None) -> int:
 
     head = ["| stream | variant | objects per true car | objects | offline correct/reports | offline F1 (pooled) "
             "| EOIs found online | online correct/reports |", "|---|---|---|---|---|---|---|---|"]
-    text = "\n".join([f"{len(paths)} streams ({args.streams}), objects with >= 2 observations within "
+    error = "" if pose_error is None else (f" with a pose error the model is not told about (bias sd {pose_error[0]:g} m, "
+                                           f"heading sd {pose_error[2]:g} deg, correlation time {pose_error[1]:g} s)")
+    text = "\n".join([f"{len(paths)} streams ({args.streams}){error}, objects with >= 2 observations within "
                       f"{args.radius:g} m of a true car:", "", *head,
                       *(line("all", n, f) for n, f in pooled.items()), "", *head,
                       *(line(a, b, f) for a, b, f in rows)])
