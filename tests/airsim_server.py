@@ -95,18 +95,32 @@ class LoopbackAirSim:
     def simIsPaused(self) -> bool:
         return self.paused
 
-    def simContinueForTime(self, seconds: float) -> None:
+    def simContinueForTime(self, seconds: float) -> Any:
+        """Step the simulator; when the pending command is done, its answer goes out before this call's own, so
+        that the client has it when this call returns (scheduled apart, a busy server thread could send it after
+        the replies to the client's next few calls, and the client's `idle` would come a tick late)."""
+        from msgpackrpc.server import AsyncResult
+
         self.steps += 1
         step = self.sim.step(float(seconds))
         if step.collisions:
             c = step.collisions[-1]
             self._collision.update(has_collided=True, position=_vector(*enu_to_ned(c.x, c.y, c.z)),
                                    time_stamp=int(round(c.t * 1e9)))
-        if step.idle:
-            self._answer_move(True)
         self.paused = True
         if self.hang_after_steps is not None and self.steps >= self.hang_after_steps:
             self.hanging = True
+        if not (step.idle and self._move is not None):
+            return None
+        move, reply = self._move, AsyncResult()
+        self._move = None
+
+        async def in_order() -> None:
+            await move.set_result(True)
+            await reply.set_result(None)
+
+        asyncio.ensure_future(in_order())
+        return reply
 
     def takeoff(self, timeout_sec: float, vehicle_name: str = "") -> bool:
         self._check_vehicle(vehicle_name)

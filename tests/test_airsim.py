@@ -229,6 +229,12 @@ def _timeless(events: list[dict]) -> list[dict]:
     return [{k: v for k, v in e.items() if not k.endswith("_ms")} for e in events]
 
 
+def _first_difference(a: list[dict], b: list[dict]) -> str:
+    """The first event where two event logs part (or where the shorter one ends), for a failure message."""
+    for i, (x, y) in enumerate(zip(a, b)):
+        if x != y:
+            return f"event {i}: {x} against {y}"
+    return "none" if len(a) == len(b) else f"one log ends at event {min(len(a), len(b))}"
 
 
 @pytest.mark.slow
@@ -263,16 +269,17 @@ def test_mission_equals_builtin(scenario, tmp_path: Path) -> None:
         ref.close()
     assert m_airsim["status"] == m_builtin["status"] == "time_limit" and m_airsim["frames"] == 40
     assert len(via.ticks) == len(direct.ticks) == 40
+    events = [_timeless([json.loads(line) for line in (tmp_path / d / "events.jsonl").read_text().splitlines()])
+              for d in ("airsim", "builtin")]
+    parted = _first_difference(*events)  # a plan, program error or report before the tick names the cause
     fields = ("t", "pose", "KOZ events", "collisions", "idle", "frame index", "pixel sum")
     for i, (a, b) in enumerate(zip(via.ticks, direct.ticks)):
         differ = {f: (x, y) for f, x, y in zip(fields, a, b) if f != "pose" and x != y}
-        assert not differ, f"tick {i}: AirSim against built-in {differ}"
-        assert _near(a[1], b[1], 1e-6), f"tick {i}: pose {a[1]} against {b[1]}"
+        assert not differ, f"tick {i}: AirSim against built-in {differ}; first differing {parted}"
+        assert _near(a[1], b[1], 1e-6), f"tick {i}: pose {a[1]} against {b[1]}; first differing {parted}"
     assert {k: v for k, v in m_airsim.items() if k not in MACHINE_KEYS} == \
         {k: v for k, v in m_builtin.items() if k not in MACHINE_KEYS}
-    events = [_timeless([json.loads(line) for line in (tmp_path / d / "events.jsonl").read_text().splitlines()])
-              for d in ("airsim", "builtin")]
-    assert events[0] == events[1]
+    assert events[0] == events[1], parted
     assert (tmp_path / "airsim" / "report.json").read_text() == (tmp_path / "builtin" / "report.json").read_text()
 
 
