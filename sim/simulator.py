@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -19,6 +20,7 @@ from .environment import (BUILTIN_ENVIRONMENT, CameraSpec, Collision, Command, E
                           TruthObject)
 from .keep_out import KOZWatch
 from .lighting import Conditions, conditions_for
+from .navigation import NavigationError, NavigationTrack
 from .prior_maps import prior_maps
 from .render import Renderer
 from .scene import SceneMesh, build_scene
@@ -43,6 +45,10 @@ class SimConfig(BaseModel):
                              "the next frame ahead; pixels do not change")
     physics_dt_s: float = Field(0.05, gt=0, le=0.1)
     uav: UAVLimits = UAVLimits()
+    navigation_error: NavigationError | None = Field(None, description="the UAV's pose estimate drifts from its true "
+                                                     "pose (`sim.navigation`): poses and frames carry the estimate, "
+                                                     "paths are flown by it; renders, KOZs and collisions are true; "
+                                                     "None: the estimate is exact")
 
 
 def street_lamps(layout: Layout, spacing_m: float = 32.0) -> np.ndarray:
@@ -82,6 +88,7 @@ class BuiltinSimulator:
                                                      math.radians(self.config.hfov_deg))
         self._camera = CameraSpec(self.intrinsics, self.config.hfov_deg, self.config.gimbal_pitch_deg)
         self._scenario: Scenario | None = None
+        self._nav: NavigationTrack | None = None
         self._renderer: Renderer | None = None
         self._uav: PointMassUAV | None = None
         self._t = 0.0
@@ -108,6 +115,8 @@ class BuiltinSimulator:
         self._t = 0.0
         self._frame_index = 0
         self._episode = object()
+        nav = self.config.navigation_error
+        self._nav = None if nav is None else NavigationTrack(nav, scenario.world.seed, scenario.mission.time_limit_s)
         return self.frame()
 
     def _require(self) -> Renderer:
@@ -141,7 +150,10 @@ class BuiltinSimulator:
         self._require()
         uav = self._flying()
         if isinstance(command, FlyPath):  # FlyPath validates itself on construction
-            uav.set_path([np.array(w, dtype=np.float64) for w in command.waypoints], command.speed_mps, command.yaw)
+            dx, dy, dyaw = self._error()  # flown by the estimate: where the UAV believes a waypoint is
+            yaw = None if command.yaw is None else command.yaw - dyaw
+            uav.set_path([np.array(w, dtype=np.float64) - (dx, dy, 0.0) for w in command.waypoints],
+                         command.speed_mps, yaw)
         elif isinstance(command, Hover):
             uav.set_path([], uav.limits.max_speed_mps)
         else:
@@ -166,7 +178,7 @@ class BuiltinSimulator:
             if colliding and not self._colliding:
                 hits.append(Collision(self._t, float(p[0]), float(p[1]), float(p[2])))
             self._colliding = colliding
-        return StepResult(self._t, uav.state.pose(), tuple(events), tuple(hits), idle=uav.idle)
+        return StepResult(self._t, self.pose(), tuple(events), tuple(hits), idle=uav.idle)
 
     # -- sensing ----------------------------------------------------------------------------
     @property
@@ -178,18 +190,38 @@ class BuiltinSimulator:
     def time_s(self) -> float:
         return self._t
 
-    def pose(self) -> Pose:
-        """Current UAV pose."""
+    def _error(self) -> tuple[float, float, float]:
+        """The navigation error now (dx, dy, dyaw; zero without `navigation_error`)."""
+        return (0.0, 0.0, 0.0) if self._nav is None else self._nav.at(self._t)
+
+    def true_pose(self) -> Pose:
+        """The UAV's true pose (for scoring and tests; the agent gets `pose`)."""
         return self._flying().state.pose()
 
-    def camera_pose(self) -> CameraPose:
-        """The camera's pose: at the UAV, along its yaw, tilted by the gimbal pitch."""
-        p = self.pose()
+    def pose(self) -> Pose:
+        """Current UAV pose, as the UAV estimates it (the true pose without `navigation_error`)."""
+        p = self.true_pose()
+        if self._nav is None:
+            return p
+        dx, dy, dyaw = self._error()
+        return Pose(p.x + dx, p.y + dy, p.z, math.atan2(math.sin(p.yaw + dyaw), math.cos(p.yaw + dyaw)))
+
+    def _camera_at(self, p: Pose) -> CameraPose:
         return CameraPose.from_angles(p.x, p.y, p.z, p.yaw, math.radians(self.config.gimbal_pitch_deg))
 
+    def camera_pose(self) -> CameraPose:
+        """The camera's pose: at the UAV, along its yaw, tilted by the gimbal pitch (as estimated, like `pose`)."""
+        return self._camera_at(self.pose())
+
     def frame(self) -> Frame:
-        """Render the camera frame at the current pose and time."""
-        return self.render(self.camera_pose(), pose=self.pose())
+        """Render the camera frame at the current pose and time: seen from the true pose, stamped with the
+        estimated one."""
+        true = self.true_pose()
+        f = self.render(self._camera_at(true), pose=true)
+        if self._nav is None:
+            return f
+        believed = self.pose()
+        return dataclasses.replace(f, pose=believed, camera=self._camera_at(believed))
 
     def render(self, camera: CameraPose, pose: Pose | None = None, *, t: float | None = None,
                index: int | None = None) -> Frame:
