@@ -11,8 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mission.generator import GeneratorRequest, generate_scenario
-from sim import BuiltinSimulator, FlyPath, SimConfig
-from sim.navigation import NavigationError, NavigationTrack
+from sim import BuiltinSimulator, FlyPath, NavigationError, NavigationTrack, SimConfig
 
 SMALL = dict(width=64, height=48, shadow_resolution_m=2.0)
 ERROR = NavigationError(position_sd_m=2.0, heading_sd_deg=2.0, correlation_s=30.0)
