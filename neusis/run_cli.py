@@ -231,6 +231,8 @@ def _summary(args: argparse.Namespace, runner: Any, metrics: dict[str, Any], out
         else:
             print(f"{metrics['status']}: not scored (the scenario has no ground truth for every EOI); {tail}")
         print(f"picture: {out / 'trajectory.png'}  (frames: {out / 'frames.png'}; explain: neusis explain {out})")
+    if metrics.get("status") == "error" and metrics.get("error"):
+        print(f"neusis: error: {metrics['error']}", file=sys.stderr)  # also in metrics.json and events.jsonl
     return runner.exit_code(metrics)
 
 

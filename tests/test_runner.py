@@ -241,6 +241,20 @@ def test_cli_run_prints_a_summary_and_the_picture(tmp_path: Path, capsys) -> Non
     assert main(["run", "--seed", "50000", "--config", "nope", "--out", str(tmp_path / "x")]) == 2
 
 
+def test_a_run_that_fails_says_why_on_the_console(tmp_path: Path, capsys) -> None:
+    """An environment option the simulator refuses ends the run as an error, and the console names it."""
+    scen, config = tmp_path / "s.json", tmp_path / "bad.toml"
+    save_scenario(short(limit_s=2), scen)
+    config.write_text('preset = "baseline"\nname = "bad"\n'
+                      'environment_options = { navigation_error = { position_sd = 1.5 } }\n')
+    assert main(["run", "--scenario", str(scen), "--config", str(config), "--out", str(tmp_path / "r"),
+                 "--cache-dir", str(tmp_path / "c")]) == 1
+    captured = capsys.readouterr()
+    assert captured.out.startswith("error:")
+    assert "navigation_error.position_sd" in captured.err and "Extra inputs are not permitted" in captured.err
+    assert json.loads((tmp_path / "r" / "metrics.json").read_text())["status"] == "error"
+
+
 # ------------------------------------------------------------------------------------------ bench
 
 def test_mean_and_interval() -> None:
