@@ -43,11 +43,13 @@ from pathlib import Path
 import numpy as np
 
 from calibration import FLIGHTS
+from grid.observations import Observation
 from mission.scoring import score_reports
 from mission.world import resolve_world
 from neusis.provenance import write_result
 from neusis.run_config import load_config
 from neusis.worldmodel_eval import Stream, record, replay
+from sim import NavigationErrorConfig, NavigationTrack
 from worldmodel import WorldModelConfig
 
 
@@ -76,32 +78,24 @@ def with_position_noise(stream: Stream, sd_m: float, seed: int, modelled: bool =
     return dataclasses.replace(stream, frames=frames)
 
 
-def with_pose_error(stream: Stream, bias_sd_m: float, tau_s: float, heading_sd_deg: float, seed: int) -> Stream:
-    """The same stream as if every frame's camera pose were off by a navigation error the model is not told about:
-    a horizontal position bias and a heading bias, each a first-order Gauss-Markov process (sd `bias_sd_m`,
-    `heading_sd_deg`; correlation time `tau_s`), common to every observation of a frame; each observation's
-    ground position (and its depth samples) rotates about the camera by the heading error, then shifts by the
-    bias. The images, and so the tracker's ids, are as recorded (a pose bias barely changes frame-to-frame motion)."""
-    if bias_sd_m <= 0 and heading_sd_deg <= 0:
+def with_pose_error(stream: Stream, error: NavigationErrorConfig, seed: int) -> Stream:
+    """The same stream as if every frame's camera pose were off by a navigation error the model is not told about
+    (`sim.navigation`: a horizontal and a heading bias, first-order Gauss-Markov), common to every observation of a
+    frame: each observation's ground position (and its depth samples) rotates about the camera by the heading
+    error, then shifts by the horizontal one. The images, and so the tracker's ids, are as recorded (at 1.5 m and
+    60 s the bias moves about 0.2 m per axis between frames 0.5 s apart)."""
+    if not stream.frames:
         return stream
-    rng = np.random.default_rng(seed)
-    b = rng.normal(0.0, bias_sd_m, 2) if bias_sd_m > 0 else np.zeros(2)
-    h = float(rng.normal(0.0, math.radians(heading_sd_deg))) if heading_sd_deg > 0 else 0.0
-    last_t: float | None = None
+    track = NavigationTrack(error, seed, stream.frames[-1].t)
     frames = []
     for fo in stream.frames:
-        if last_t is not None:
-            a = math.exp(-max(fo.t - last_t, 0.0) / tau_s)
-            q = math.sqrt(max(1.0 - a * a, 0.0))
-            b = a * b + q * rng.normal(0.0, bias_sd_m, 2) if bias_sd_m > 0 else b
-            h = a * h + q * float(rng.normal(0.0, math.radians(heading_sd_deg))) if heading_sd_deg > 0 else h
-        last_t = fo.t
+        dx, dy, h = track.at(fo.t)
         c, s_ = math.cos(h), math.sin(h)
         rot = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
         cam = np.asarray(fo.camera.position, dtype=np.float64)
-        shift = np.array([b[0], b[1], 0.0])
+        shift = np.array([dx, dy, 0.0])
 
-        def moved(o):  # type: ignore[no-untyped-def]
+        def moved(o: Observation) -> Observation:
             p = o.point
             xyz = cam + rot @ (p.xyz - cam) + shift
             samples = None if p.samples is None else \
@@ -170,18 +164,16 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--position-noise: each level must be a finite number >= 0, got {args.position_noise!r}")
     if any(not (math.isfinite(g) and g > 0) for g in args.track_gate):
         ap.error(f"--track-gate: each gate must be a finite number > 0, got {args.track_gate}")
-    pose_error: tuple[float, float, float] | None = None
+    pose_error: NavigationErrorConfig | None = None
     if args.pose_error:
         try:
             bias, tau, heading = (float(v) for v in args.pose_error.split(","))
-        except ValueError:
-            ap.error(f"--pose-error: three comma-separated numbers (bias sd m, tau s, heading sd deg), "
-                     f"got {args.pose_error!r}")
-        if not all(math.isfinite(v) and v >= 0 for v in (bias, tau, heading)) or tau <= 0:
-            ap.error(f"--pose-error: sds must be >= 0 and tau > 0, got {args.pose_error!r}")
+            pose_error = NavigationErrorConfig(position_sd_m=bias, correlation_s=tau, heading_sd_deg=heading)
+        except ValueError as exc:  # pydantic's ValidationError is a ValueError
+            ap.error(f"--pose-error: three numbers (bias sd m, tau s > 0, heading sd deg), got {args.pose_error!r}: "
+                     f"{exc}")
         if levels != [0.0]:
             ap.error("--pose-error replaces --position-noise: give one or the other")
-        pose_error = (bias, tau, heading)
     if args.record:
         record_flights(Path(args.streams), args.record, args.frames)
         args.streams = str(Path(args.streams) / f"{load_config(args.record).name}-*-{args.frames}f.pkl")
@@ -194,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         recorded = Stream.load(Path(p))
         for sd in levels:
             if pose_error is not None:
-                s = with_pose_error(recorded, *pose_error, zlib.crc32(f"{Path(p).name}/{args.pose_error}".encode()))
+                s = with_pose_error(recorded, pose_error, zlib.crc32(f"{Path(p).name}/{args.pose_error}".encode()))
             else:
                 s = with_position_noise(recorded, sd, zlib.crc32(f"{Path(p).name}/{sd}".encode()),
                                         not args.unmodelled)
@@ -216,8 +208,9 @@ def main(argv: list[str] | None = None) -> int:
 
     head = ["| stream | variant | objects per true car | objects | offline correct/reports | offline F1 (pooled) "
             "| EOIs found online | online correct/reports |", "|---|---|---|---|---|---|---|---|"]
-    error = "" if pose_error is None else (f" with a pose error the model is not told about (bias sd {pose_error[0]:g} m, "
-                                           f"heading sd {pose_error[2]:g} deg, correlation time {pose_error[1]:g} s)")
+    error = "" if pose_error is None else (
+        f" with a pose error the model is not told about (bias sd {pose_error.position_sd_m:g} m, heading sd "
+        f"{pose_error.heading_sd_deg:g} deg, correlation time {pose_error.correlation_s:g} s)")
     text = "\n".join([f"{len(paths)} streams ({args.streams}){error}, objects with >= 2 observations within "
                       f"{args.radius:g} m of a true car:", "", *head,
                       *(line("all", n, f) for n, f in pooled.items()), "", *head,

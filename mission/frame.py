@@ -81,6 +81,14 @@ class CameraPose:
         """ENU points (N x 3) in camera coordinates (N x 3)."""
         return (np.asarray(points, dtype=np.float64) - self.position) @ self.rotation
 
+    def carried(self, body: "Pose", to: "Pose") -> "CameraPose":
+        """This camera, mounted on a body at `body`, moved rigidly with the body to `to` (yaw about the vertical):
+        e.g. a frame's estimated camera taken to the UAV's true pose."""
+        d = to.yaw - body.yaw
+        c, s = math.cos(d), math.sin(d)
+        turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return CameraPose(to.position + turn @ (self.position - body.position), turn @ self.rotation)
+
 
 @dataclass(frozen=True)
 class Frame:

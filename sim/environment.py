@@ -118,6 +118,9 @@ class StepResult:
     koz_events: tuple[KOZEvent, ...] = field(default=())
     collisions: tuple[Collision, ...] = field(default=())
     idle: bool = False
+    true_pose: Pose | None = None
+    """The true pose where `pose` is only the UAV's estimate (a simulator's navigation error), for scoring and
+    never for the agent; None: `pose` is true, or the environment does not know better."""
 
 
 @runtime_checkable

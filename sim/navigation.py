@@ -19,7 +19,7 @@ GRID_S = 0.25
 MARGIN_S = 60.0
 
 
-class NavigationError(BaseModel):
+class NavigationErrorConfig(BaseModel):
     """How far the UAV's pose estimate drifts from its true pose (`SimConfig.navigation_error`)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -27,13 +27,13 @@ class NavigationError(BaseModel):
     position_sd_m: float = Field(1.5, ge=0, le=100, description="stationary sd of the horizontal bias, per axis (m)")
     heading_sd_deg: float = Field(1.0, ge=0, le=45, description="stationary sd of the heading bias (degrees)")
     correlation_s: float = Field(60.0, gt=0, le=1e5, description="correlation time of both biases (s)")
-    seed: int = Field(0, ge=0, description="added to the scenario's world seed to draw the error")
+    seed: int = Field(0, ge=0, description="mixed with the scenario's world seed to draw the error (another draw)")
 
 
 class NavigationTrack:
     """One mission's error over time: `at(t)` -> (dx, dy, dyaw), true pose + error = believed pose."""
 
-    def __init__(self, config: NavigationError, seed: int, duration_s: float) -> None:
+    def __init__(self, config: NavigationErrorConfig, seed: int, duration_s: float) -> None:
         n = int(math.ceil((max(duration_s, 0.0) + MARGIN_S) / GRID_S)) + 1
         rng = np.random.default_rng([seed, config.seed, 0x6E41])
         a = math.exp(-GRID_S / config.correlation_s)
@@ -44,8 +44,9 @@ class NavigationTrack:
         x[0] = draws[0]  # the stationary distribution from the start
         for k in range(1, n):
             x[k] = a * x[k - 1] + q * draws[k]
-        self.values = x
-        self.values.flags.writeable = False
+        x.flags.writeable = False
+        self.values: np.ndarray = x
+        """(N x 3) the error (m, m, rad) at t = k * GRID_S."""
 
     def at(self, t: float) -> tuple[float, float, float]:
         """The error (m, m, rad) at simulated time t (clamped to the drawn grid)."""

@@ -20,11 +20,11 @@ from .environment import (BUILTIN_ENVIRONMENT, CameraSpec, Collision, Command, E
                           TruthObject)
 from .keep_out import KOZWatch
 from .lighting import Conditions, conditions_for
-from .navigation import NavigationError, NavigationTrack
+from .navigation import NavigationErrorConfig, NavigationTrack
 from .prior_maps import prior_maps
 from .render import Renderer
 from .scene import SceneMesh, build_scene
-from .uav import PointMassUAV, UAVLimits, UAVState
+from .uav import PointMassUAV, UAVLimits, UAVState, _wrap
 
 
 class SimConfig(BaseModel):
@@ -45,10 +45,10 @@ class SimConfig(BaseModel):
                              "the next frame ahead; pixels do not change")
     physics_dt_s: float = Field(0.05, gt=0, le=0.1)
     uav: UAVLimits = UAVLimits()
-    navigation_error: NavigationError | None = Field(None, description="the UAV's pose estimate drifts from its true "
-                                                     "pose (`sim.navigation`): poses and frames carry the estimate, "
-                                                     "paths are flown by it; renders, KOZs and collisions are true; "
-                                                     "None: the estimate is exact")
+    navigation_error: NavigationErrorConfig | None = Field(
+        None, description="the UAV's pose estimate drifts from its true pose (`sim.navigation`): poses and frames carry "
+        "the estimate, and a path's waypoints are placed by the estimate at the command's time; renders, KOZs and "
+        "collisions are true, and steps carry the true pose for scoring; None: the estimate is exact")
 
 
 def street_lamps(layout: Layout, spacing_m: float = 32.0) -> np.ndarray:
@@ -150,7 +150,7 @@ class BuiltinSimulator:
         self._require()
         uav = self._flying()
         if isinstance(command, FlyPath):  # FlyPath validates itself on construction
-            dx, dy, dyaw = self._error()  # flown by the estimate: where the UAV believes a waypoint is
+            dx, dy, dyaw = self._error()  # placed by the estimate at the command's time (open loop after it)
             yaw = None if command.yaw is None else command.yaw - dyaw
             uav.set_path([np.array(w, dtype=np.float64) - (dx, dy, 0.0) for w in command.waypoints],
                          command.speed_mps, yaw)
@@ -178,7 +178,8 @@ class BuiltinSimulator:
             if colliding and not self._colliding:
                 hits.append(Collision(self._t, float(p[0]), float(p[1]), float(p[2])))
             self._colliding = colliding
-        return StepResult(self._t, self.pose(), tuple(events), tuple(hits), idle=uav.idle)
+        return StepResult(self._t, self.pose(), tuple(events), tuple(hits), idle=uav.idle,
+                          true_pose=None if self._nav is None else self.true_pose())
 
     # -- sensing ----------------------------------------------------------------------------
     @property
@@ -204,7 +205,7 @@ class BuiltinSimulator:
         if self._nav is None:
             return p
         dx, dy, dyaw = self._error()
-        return Pose(p.x + dx, p.y + dy, p.z, math.atan2(math.sin(p.yaw + dyaw), math.cos(p.yaw + dyaw)))
+        return Pose(p.x + dx, p.y + dy, p.z, _wrap(p.yaw + dyaw))
 
     def _camera_at(self, p: Pose) -> CameraPose:
         return CameraPose.from_angles(p.x, p.y, p.z, p.yaw, math.radians(self.config.gimbal_pitch_deg))

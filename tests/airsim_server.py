@@ -12,13 +12,16 @@ import dataclasses
 import math
 import threading
 import types
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mission.schema import Scenario
 from sim import BuiltinSimulator, FlyPath, Hover, SimConfig
 from sim.airsim.frames import enu_to_ned, enu_yaw_to_ned, euler_to_quaternion, ned_to_enu, ned_yaw_to_enu
+
+if TYPE_CHECKING:
+    from msgpackrpc.server import AsyncResult
 
 SCENE, DEPTH_PLANAR, SEGMENTATION = 0, 1, 5
 
@@ -95,7 +98,7 @@ class LoopbackAirSim:
     def simIsPaused(self) -> bool:
         return self.paused
 
-    def simContinueForTime(self, seconds: float) -> Any:
+    def simContinueForTime(self, seconds: float) -> AsyncResult | None:
         """Step the simulator; when the pending command is done, its answer goes out before this call's own, so
         that the client has it when this call returns (scheduled apart, a busy server thread could send it after
         the replies to the client's next few calls, and the client's `idle` would come a tick late)."""
@@ -131,7 +134,7 @@ class LoopbackAirSim:
                        vehicle_name: str = "") -> bool:
         self._check_vehicle(vehicle_name)
         target = np.array(ned_to_enu(x, y, z))
-        if np.linalg.norm(target - self.sim.pose().position) < 1e-6:
+        if np.linalg.norm(target - self.sim.true_pose().position) < 1e-6:
             return True  # already there (the mission start): nothing to fly
         self.sim.command(FlyPath((tuple(target),), float(velocity)))
         for _ in range(int(timeout_sec / 0.05)):

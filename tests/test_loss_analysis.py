@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -14,6 +15,7 @@ from neusis.loss_analysis import STAGES, EOITrace, loss_stage, loss_table, stage
 from neusis.run_config import PRESETS
 from neusis.runner import MissionRunner
 from reasoner import SandboxConfig
+from sim import NavigationErrorConfig, NavigationTrack
 from tests.scenes import bare_scenario
 
 GOOD = EOITrace("e", "a red SUV", "c1", "red", "suv", frames_in_view=9, first_in_view_t=1.0, frames_detected=6,
@@ -69,10 +71,11 @@ def test_stage_counts_and_the_loss_table() -> None:
     assert STAGES[0] == "found"
 
 
-def _fly(tmp_path: Path, car: dict, limit_s: float) -> tuple[Path, dict]:
+def _fly(tmp_path: Path, car: dict, limit_s: float, **environment: object) -> tuple[Path, dict]:
     s = bare_scenario([car])
     s = s.model_copy(update={"mission": s.mission.model_copy(update={"time_limit_s": limit_s})})
-    config = PRESETS["oracle"].model_copy(update={"sandbox": SandboxConfig(isolation="none")})
+    config = PRESETS["oracle"].model_copy(update={"sandbox": SandboxConfig(isolation="none"),
+                                                   "environment_options": environment})
     metrics = MissionRunner(s, config, tmp_path, cache_dir=str(tmp_path / "cache")).run()
     return tmp_path, metrics
 
@@ -91,6 +94,19 @@ def test_a_car_on_the_first_leg_is_in_view_detected_and_found(tmp_path: Path, ca
     assert text.startswith("== where each EOI stands (loss analysis)\ne ('a red SUV', car red1, a red suv): found")
     assert main(["explain", str(out), "--eoi", "nope"]) == 2
     assert "no EOI 'nope'" in capsys.readouterr().err
+
+
+def test_with_a_navigation_error_the_car_is_followed_from_the_true_pose(tmp_path: Path) -> None:
+    """The frames' cameras are the UAV's estimate, tens of metres off here; the trace still finds the car in view
+    and detected where it truly was (seen from the steps' true poses)."""
+    error = {"position_sd_m": 30.0, "heading_sd_deg": 0.0, "correlation_s": 600.0}
+    car = {"id": "red1", "type": "suv", "color": "red", "x": 0.0, "y": -35.0, "yaw": 0.3}
+    s = bare_scenario([car])
+    dx, dy, _ = NavigationTrack(NavigationErrorConfig(**error), s.world.seed, 10.0).at(0.0)
+    assert math.hypot(dx, dy) > 15.0  # the estimate is far off: its camera would not see the car where it is
+    out, _ = _fly(tmp_path, car, 10.0, navigation_error=error)
+    (e,) = json.loads((out / "eois.json").read_text())["eois"]
+    assert e["frames_in_view"] > 0 and e["frames_detected"] > 0
 
 
 def test_a_car_the_camera_never_reaches_is_never_in_view(tmp_path: Path) -> None:

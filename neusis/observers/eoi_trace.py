@@ -60,7 +60,9 @@ class EOITraceObserver(LoopObserver):
             return
         frame = tick.frame
         k = frame.intrinsics
-        cam = frame.camera
+        cam = frame.camera  # seen from the true pose: with a navigation error the frame's camera is the estimate
+        if tick.step.true_pose is not None:
+            cam = cam.carried(tick.step.pose, tick.step.true_pose)
         obs = tick.observations.observations
         for eoi, trace in self.traces.items():
             c = self.centres[eoi]

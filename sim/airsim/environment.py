@@ -213,9 +213,10 @@ class AirSimEnvironment:
     def command(self, command: Command) -> None:
         """FlyPath: moveOnPath in NED at its speed (facing the way it flies unless a yaw is fixed); Hover: hover.
 
-        `step` reports idle once the command's call has answered (AirSim answers when it is done). The answer
-        counts from the first call whose reply comes after it: a server that sends it after its reply to the step's
-        last call makes `idle` a tick late (the loopback test server answers before the `simContinueForTime` reply)."""
+        `step` reports idle once the command's call has answered (AirSim answers when it is done). `idle` turns
+        true during the first call whose reply arrives after that answer: a server that sends the answer after its
+        reply to a step's last call makes `idle` a tick late (the loopback test server sends it before its
+        `simContinueForTime` reply)."""
         c, a = self._client, self.airsim
         if isinstance(command, FlyPath):
             path = [self._module.Vector3r(*enu_to_ned(*w)) for w in command.waypoints]
