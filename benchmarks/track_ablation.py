@@ -44,6 +44,7 @@ import numpy as np
 
 from calibration import FLIGHTS
 from grid.observations import Observation
+from mission.frame import Pose
 from mission.scoring import score_reports
 from mission.world import resolve_world
 from neusis.provenance import write_result
@@ -90,16 +91,13 @@ def with_pose_error(stream: Stream, error: NavigationErrorConfig, seed: int) -> 
     frames = []
     for fo in stream.frames:
         dx, dy, h = track.at(fo.t)
-        c, s_ = math.cos(h), math.sin(h)
-        rot = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
-        cam = np.asarray(fo.camera.position, dtype=np.float64)
-        shift = np.array([dx, dy, 0.0])
+        x, y, z = (float(v) for v in fo.camera.position)
+        true, believed = Pose(x, y, z, 0.0), Pose(x + dx, y + dy, z, h)  # about the camera
 
         def moved(o: Observation) -> Observation:
             p = o.point
-            xyz = cam + rot @ (p.xyz - cam) + shift
-            samples = None if p.samples is None else \
-                (cam + (p.samples.astype(np.float64) - cam) @ rot.T + shift).astype(np.float32)
+            xyz = true.carry(believed, p.xyz[None])[0]
+            samples = None if p.samples is None else true.carry(believed, p.samples).astype(np.float32)
             return dataclasses.replace(o, point=dataclasses.replace(p, xyz=xyz, samples=samples))
 
         frames.append(dataclasses.replace(fo, observations=tuple(moved(o) for o in fo.observations)))

@@ -23,6 +23,15 @@ class Pose:
     def position(self) -> np.ndarray:
         return np.array([self.x, self.y, self.z], dtype=np.float64)
 
+    def turn_to(self, to: "Pose") -> np.ndarray:
+        """The rotation (3 x 3, about the vertical) that takes this pose's heading to `to`'s."""
+        c, s = math.cos(to.yaw - self.yaw), math.sin(to.yaw - self.yaw)
+        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+    def carry(self, to: "Pose", points: np.ndarray) -> np.ndarray:
+        """Points (N x 3) fixed to a body at this pose, moved rigidly with the body to `to`."""
+        return to.position + (np.asarray(points, dtype=np.float64) - self.position) @ self.turn_to(to).T
+
 
 @dataclass(frozen=True)
 class CameraIntrinsics:
@@ -81,13 +90,10 @@ class CameraPose:
         """ENU points (N x 3) in camera coordinates (N x 3)."""
         return (np.asarray(points, dtype=np.float64) - self.position) @ self.rotation
 
-    def carried(self, body: "Pose", to: "Pose") -> "CameraPose":
-        """This camera, mounted on a body at `body`, moved rigidly with the body to `to` (yaw about the vertical):
-        e.g. a frame's estimated camera taken to the UAV's true pose."""
-        d = to.yaw - body.yaw
-        c, s = math.cos(d), math.sin(d)
-        turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        return CameraPose(to.position + turn @ (self.position - body.position), turn @ self.rotation)
+    def carried(self, body: Pose, to: Pose) -> "CameraPose":
+        """This camera, mounted on a body at `body`, moved rigidly with the body to `to` (`Pose.carry`): e.g. a
+        frame's estimated camera taken to the UAV's true pose."""
+        return CameraPose(body.carry(to, self.position[None])[0], body.turn_to(to) @ self.rotation)
 
 
 @dataclass(frozen=True)

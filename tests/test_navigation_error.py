@@ -4,6 +4,8 @@ estimate, the pictures and the referee the truth, and the error is a function of
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -41,6 +43,17 @@ def _flown(config: SimConfig, scenario: Scenario, seconds: float = 6.0,
     return sim, frames, events
 
 
+@contextmanager
+def _drifting(scenario: Scenario) -> Iterator[BuiltinSimulator]:
+    """A simulator with `ERROR`, reset to `scenario`, closed afterwards."""
+    sim = BuiltinSimulator(SimConfig(**SMALL, navigation_error=ERROR))
+    try:
+        sim.reset(scenario)
+        yield sim
+    finally:
+        sim.close()
+
+
 def _turned(a: float, b: float) -> float:
     """a - b as an angle in (-pi, pi]."""
     return math.remainder(a - b, 2 * math.pi)
@@ -73,9 +86,7 @@ def test_the_frames_are_seen_from_the_truth_and_stamped_with_the_estimate(scenar
 
 
 def test_a_path_is_flown_by_the_estimate(scenario) -> None:
-    sim = BuiltinSimulator(SimConfig(**SMALL, navigation_error=ERROR))
-    try:
-        sim.reset(scenario)
+    with _drifting(scenario) as sim:
         track = NavigationTrack(ERROR, scenario.world.seed, scenario.mission.time_limit_s)
         p = sim.pose()
         goal = (p.x + 30.0, p.y + 10.0, p.z)
@@ -91,14 +102,10 @@ def test_a_path_is_flown_by_the_estimate(scenario) -> None:
         # it truly stands where it believed the goal to be when commanded (off the goal by that error)
         assert math.hypot(true.x + bx - goal[0], true.y + by - goal[1]) < 0.05
         assert math.hypot(true.x - goal[0], true.y - goal[1]) > 0.1
-    finally:
-        sim.close()
 
 
 def test_rewinding_replays_the_same_estimates(scenario) -> None:
-    sim = BuiltinSimulator(SimConfig(**SMALL, navigation_error=ERROR))
-    try:
-        sim.reset(scenario)
+    with _drifting(scenario) as sim:
         p = sim.pose()
         sim.command(FlyPath(((p.x + 40.0, p.y, p.z),), 8.0))
         sim.step(1.0)
@@ -108,8 +115,6 @@ def test_rewinding_replays_the_same_estimates(scenario) -> None:
         again = [(sim.step(0.5).pose, sim.frame().camera.position.copy()) for _ in range(4)]
         assert [a for a, _ in first] == [a for a, _ in again]
         assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(first, again))
-    finally:
-        sim.close()
 
 
 def test_without_an_error_the_estimate_is_the_truth(scenario) -> None:
@@ -122,9 +127,7 @@ def test_without_an_error_the_estimate_is_the_truth(scenario) -> None:
 
 
 def test_steps_tell_the_scorer_the_true_pose_and_the_camera_carried_there_is_the_true_one(scenario) -> None:
-    sim = BuiltinSimulator(SimConfig(**SMALL, navigation_error=ERROR))
-    try:
-        sim.reset(scenario)
+    with _drifting(scenario) as sim:
         step = sim.step(0.5)
         frame = sim.frame()
         assert step.true_pose == sim.true_pose() and step.pose == frame.pose != step.true_pose
@@ -132,8 +135,6 @@ def test_steps_tell_the_scorer_the_true_pose_and_the_camera_carried_there_is_the
                                       math.radians(sim.config.gimbal_pitch_deg))
         carried = frame.camera.carried(step.pose, step.true_pose)
         assert np.allclose(carried.position, true.position) and np.allclose(carried.rotation, true.rotation)
-    finally:
-        sim.close()
 
 
 def test_the_referee_and_a_fixed_yaw_see_the_truth() -> None:
